@@ -44,6 +44,9 @@ DETACHED_RADIUS = 1e-3
 #: vibration) at its present opening rate counts as detached, as in the full model.
 VANISH_FRACTION = 1e-6
 
+#: The message of a high-frequency run stopped by its wall-clock limit.
+WALL_LIMIT_MESSAGE = "max_wall_seconds reached"
+
 #: Methods :func:`solve_high_frequency` accepts (scipy.integrate.solve_ivp names).
 HIGH_FREQUENCY_METHODS = ("LSODA", "Radau")
 
@@ -176,7 +179,7 @@ class _LeftDomain(Exception):
 _SOLVERS = {"LSODA": LSODA, "Radau": Radau}
 
 
-def _integrate(rhs, jac, t0, t1, y0, method, rtol, atol, vanish_time):
+def _integrate(rhs, jac, t0, t1, y0, method, rtol, atol, vanish_time, deadline=math.inf):
     """One segment, stepping scipy's solver object with a terminal event at ã = 1e-3.
 
     The same loop as ``solve_ivp(..., dense_output=True, events=...)``, written out because
@@ -187,6 +190,9 @@ def _integrate(rhs, jac, t0, t1, y0, method, rtol, atol, vanish_time):
     As in the full model, a contact that would vanish within ``vanish_time`` at its present
     rate (ã/|dã/dt̃| < vanish_time, checked once ã < 0.05) counts as detached there: near
     ã → 0 the opening speed diverges and Radau's step size can collapse before ã reaches 1e-3.
+
+    Past ``deadline`` (a ``time.perf_counter()`` value) the segment stops with ok False and
+    the message :data:`WALL_LIMIT_MESSAGE`.
 
     Returns (ts, interpolants, t_final, y_final, detached, ok, message, n_rhs, n_jac, n_steps).
     """
@@ -206,6 +212,9 @@ def _integrate(rhs, jac, t0, t1, y0, method, rtol, atol, vanish_time):
     t_final, y_final = t0, np.asarray(y0, dtype=float)
     try:
         while solver.status == "running":
+            if _time.perf_counter() > deadline:
+                ok, message = False, WALL_LIMIT_MESSAGE
+                break
             t_old = solver.t
             step_message = solver.step()
             if solver.status == "failed":
@@ -237,7 +246,7 @@ def _integrate(rhs, jac, t0, t1, y0, method, rtol, atol, vanish_time):
 
 
 def _run_high_frequency(params, protocol, vibration, rtol, atol, method, mean_indentation,
-                        t_end, a0, delta0):
+                        t_end, a0, delta0, deadline=math.inf):
     """Integrate through the protocol's segments (kinks at t̃_on and t̃_u) with one method."""
     rhs, jac = _augmented_system(params, vibration, protocol, delta0, mean_indentation)
     vibrating = vibration.amplitude > 0
@@ -253,7 +262,7 @@ def _run_high_frequency(params, protocol, vibration, rtol, atol, method, mean_in
     ok, message = True, ""
     for t0, t1 in zip(bounds[:-1], bounds[1:]):
         (seg_ts, seg_interpolants, t_seg, y, detached, ok, message, nf, nj,
-         ns) = _integrate(rhs, jac, t0, t1, y, method, rtol, atol, vanish_time)
+         ns) = _integrate(rhs, jac, t0, t1, y, method, rtol, atol, vanish_time, deadline)
         n_rhs, n_jac, n_steps = n_rhs + nf, n_jac + nj, n_steps + ns
         if seg_interpolants:
             ts.append(np.asarray(seg_ts if not ts else seg_ts[1:]))
@@ -270,7 +279,8 @@ def solve_high_frequency(params: DimensionlessParameters, protocol: Protocol,
                          vibration: Vibration, rtol: float = 1e-8, *, atol: float | None = None,
                          method: str = "LSODA",
                          mean_indentation: Callable[[float], float] | None = None,
-                         points_per_period: int = 64, t_end: float | None = None) -> dict:
+                         points_per_period: int = 64, t_end: float | None = None,
+                         max_wall_seconds: float = math.inf) -> dict:
     """Run the high-frequency model (MODEL.md §4.1) through the protocol to detachment.
 
     The oscillator is ignored and the indentation imposed,
@@ -322,12 +332,13 @@ def solve_high_frequency(params: DimensionlessParameters, protocol: Protocol,
     points_per_period : int           grid of the moving average (≥ 50)
     t_end : float or None  [-]        time limit [default: protocol.t_end, else
                                       :func:`vibrosweep.parameters.default_end_time`]
+    max_wall_seconds : float  [s]     wall-clock limit of the whole call (both attempts)
 
     Returns
     -------
     dict with
         status : Status     DETACHED, DETACHED_AT_ONSET (ã reached 1e-3 before t̃_u),
-                            TIME_LIMIT or SOLVER_FAILURE
+                            TIME_LIMIT, WALL_TIME_LIMIT or SOLVER_FAILURE
         message : str
         pull_off : float  [-]           max of F̄_c (NaN unless DETACHED)
         t_pull_off : float  [-]         end of the window of that maximum
@@ -355,26 +366,29 @@ def solve_high_frequency(params: DimensionlessParameters, protocol: Protocol,
     atol = 1e-3 * rtol if atol is None else atol
     t_end = default_end_time(params, protocol) if t_end is None else t_end
     start = _time.perf_counter()
+    deadline = start + max_wall_seconds
     state = initial_state(params)
     a0, delta0 = state.radius, state.indentation
     work = dict(n_rhs=0, n_jac=0, n_steps=0)
     run = _run_high_frequency(params, protocol, vibration, rtol, atol, method, mean_indentation,
-                              t_end, a0, delta0)
+                              t_end, a0, delta0, deadline)
     messages = []
     used = method
     for key in work:
         work[key] += run[key]
-    if not run["ok"] and method == "LSODA":
+    if not run["ok"] and method == "LSODA" and run["message"] != WALL_LIMIT_MESSAGE:
         messages.append(f"LSODA: {run['message']}; solved again with Radau")
         used = "Radau"
         run = _run_high_frequency(params, protocol, vibration, rtol, atol, "Radau",
-                                  mean_indentation, t_end, a0, delta0)
+                                  mean_indentation, t_end, a0, delta0, deadline)
         for key in work:
             work[key] += run[key]
     out = dict(status=Status.SOLVER_FAILURE, message="", pull_off=math.nan,
                t_pull_off=math.nan, abar_at_pull_off=math.nan, peak_mean_force=math.nan,
                abar_before_unload=math.nan, fbar_before_unload=math.nan, t_detach=math.nan,
                t_final=run["t_final"], method=used, dense=run["dense"], **work)
+    if run["message"] == WALL_LIMIT_MESSAGE:
+        out["status"] = Status.WALL_TIME_LIMIT
     if not run["ok"] or run["dense"] is None:
         messages.append(f"{used}: {run['message'] or 'no solution'}")
         out["message"] = "; ".join(messages)
@@ -581,6 +595,31 @@ def indentation_amplitude_ratio(frequency, abar, k: float, zeta: float,
     return q ** 2 / np.sqrt((1.0 - q ** 2) ** 2 + (2.0 * zc * q) ** 2)
 
 
+def indentation_amplitude_ratio_with_spring(frequency, abar, k: float, zeta: float):
+    """Small-amplitude |δ_A / X_b| of the full model itself at a frozen contact radius [-]::
+
+        |δ_A/X_b| = |1 − f̃² + 2iζ f̃| / |1 + κ − f̃² + 2iζ f̃|,   κ = k̃_c/k̃ = (3/2) ā / k̃.
+
+    Not a formula of MODEL.md: the linearisation of its equation of motion (§3) about the
+    rest state when the crack does not move within a period (ã_A/ā ≪ 1, true once f̃ ≫ ṽ0),
+    so that the contact is a flat punch of stiffness ∂F̃_c/∂δ̃ = −(3/2) ā. The sphere sits
+    between the spring (top fixed) and the vibrating contact, x̃'' + 2ζ x̃' + x̃ =
+    −κ (x̃ + x̃_b). Unlike :func:`indentation_amplitude_ratio` it keeps the spring: it
+    resonates near f̃ = sqrt(1 + κ), is 2ζ/κ at f̃ = 1 (the sphere rides with the base on its
+    own spring resonance) and tends to the same limit 1 as f̃ → ∞. It is the limit the
+    preload study (:mod:`vibrosweep.preload_study`) must reach as X̃_b → 0.
+
+    frequency : array_like  [-]   f̃
+    abar : array_like  [-]        mean contact radius ā
+    k : float  [-]                k̃
+    zeta : float  [-]             ζ
+    """
+    f = np.asarray(frequency, dtype=float)
+    kappa = contact_stiffness_flat_punch(abar) / k
+    damping = 2j * zeta * f
+    return np.abs((1.0 - f * f + damping) / (1.0 + kappa - f * f + damping))
+
+
 # ============================================================================ 3. Shui et al.
 def shui_vibration_term(abar, amplitude: float, frequency: float, k: float, zeta: float):
     """The vibration term of the Shui et al. (2020) mean force [-]::
@@ -719,6 +758,7 @@ __all__ = [
     "high_frequency_indentation", "high_frequency_rhs", "solve_high_frequency",
     "period_moving_average", "mean_indentation_from_history",
     "contact_stiffness_flat_punch", "contact_stiffness", "resonance_frequency",
-    "indentation_amplitude_ratio", "shui_vibration_term", "shui_mean_force", "shui_pull_off",
+    "indentation_amplitude_ratio", "indentation_amplitude_ratio_with_spring",
+    "shui_vibration_term", "shui_mean_force", "shui_pull_off",
     "shui_large_amplitude_estimate", "jkr_curve", "hertz_curve", "preload_radius",
 ]

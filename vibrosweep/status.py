@@ -26,6 +26,15 @@ class Status(IntEnum):
     SOLVER_FAILURE = 5
     #: The step budget ``solver.max_steps`` was used up. No pull-off.
     STEP_LIMIT = 6
+    #: A closed-form companion model (``shui2020``, ``linear``) was evaluated; its variables
+    #: are the result.
+    EVALUATED = 7
+    #: The model has no finite answer at this point: Shui's resonance term is unbounded at
+    #: ζ = 0, or the linear resonance is asked for on the unstable branch of the JKR curve.
+    NO_SOLUTION = 8
+    #: Preload study: the oscillation at the preload settled onto its periodic state; the
+    #: amplitudes are the result.
+    STEADY = 9
 
     @property
     def label(self) -> str:
@@ -41,6 +50,9 @@ STATUS_MEANING = {
     Status.WALL_TIME_LIMIT: "solver.max_wall_seconds reached; no pull-off",
     Status.SOLVER_FAILURE: "step size collapsed or state not finite, also with the implicit fallback",
     Status.STEP_LIMIT: "solver.max_steps used up; no pull-off",
+    Status.EVALUATED: "closed-form companion model evaluated; its variables are the result",
+    Status.NO_SOLUTION: "the model has no finite answer here (unbounded, or unstable branch)",
+    Status.STEADY: "preload study: the periodic oscillation was reached; amplitudes are the result",
 }
 
 

@@ -21,11 +21,12 @@ from joblib.externals.loky.process_executor import TerminatedWorkerError
 
 from . import __version__
 from .config import ConfigError, config_fingerprint, load_config, resolved_json
-from .output import json_row, point_values, variable_attrs, variables_for
+from .models import model_specs
+from .output import json_row, variable_attrs
 from .solvers import HISTORY_COLUMNS
 from .status import STATUS_MEANING, Status
 from .store import Axis, ResultStore, StoreError, Variable, read_summary
-from .sweep import (BACKENDS, BackendError, ExecutionOptions, execution_backend, iter_results,
+from .sweep import (BACKENDS, BackendError, ExecutionOptions, execution_backend, iter_outcomes,
                     plan_sweep)
 
 #: Statuses that make ``run`` exit with 1: the numbers are missing for a numerical reason.
@@ -67,7 +68,12 @@ def _file_attrs(cfg) -> dict:
         "config_source": str(cfg.source),
         "units_of_config": cfg.units,
         "status_meanings": json.dumps({s.label: STATUS_MEANING[s] for s in Status}),
+        "study_kind": cfg.study.kind,
+        "models": [spec.name for spec in model_specs(cfg.model, cfg.study, False)],
     }
+    attrs["model_kind"] = attrs["models"][0]
+    if cfg.study.kind == "preload":
+        attrs["title"] = "vibrosweep preload study"
     for name, value in asdict(cfg.params).items():
         attrs[f"dimensionless_{name}"] = float(value)
     attrs["dimensionless_vibration_on"] = float(cfg.protocol.vibration_on)
@@ -155,17 +161,24 @@ def run(config, output, jobs, backend, scheduler, overrides, as_json, quiet, ove
         _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on)
 
 
+def _store_variables(spec) -> list[Variable]:
+    return [Variable(v.name, v.dtype, v.units, v.long_name, variable_attrs(v))
+            for v in spec.variables]
+
+
 def _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on):
-    """Open (or resume) the output file and compute the points it lacks."""
+    """Open (or resume) the output file and compute the points it lacks, for every model of
+    the config (the first at the file's root, the others in groups named after them)."""
     physical = cfg.units == "physical"
-    point_vars = variables_for(physical)
-    variables = [Variable(v.name, v.dtype, v.units, v.long_name, variable_attrs(v))
-                 for v in point_vars]
+    specs = model_specs(cfg.model, cfg.study, physical)
+    by_name = {spec.name: spec for spec in specs}
     axes, extra = _axes(cfg)
     try:
-        store = ResultStore.open(output, axes=axes, variables=variables,
-                                 fingerprint=config_fingerprint(cfg), attrs=_file_attrs(cfg),
-                                 overwrite=overwrite, extra_coords=extra)
+        store = ResultStore.open(
+            output, axes=axes, variables=_store_variables(specs[0]),
+            fingerprint=config_fingerprint(cfg), attrs=_file_attrs(cfg), overwrite=overwrite,
+            extra_coords=extra, groups={s.name: _store_variables(s) for s in specs[1:]},
+            group_attrs={s.name: {"model_kind": s.name, "title": s.title} for s in specs[1:]})
     except StoreError as exc:
         raise BadInput(f"{exc} (use --overwrite to replace it, or -o for another file)") from None
     except OSError as exc:
@@ -175,49 +188,60 @@ def _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on):
     history_attrs = ({name: {"units": u, "long_name": ln}
                       for name, u, ln in HISTORY_COLUMNS[history.histories]}
                      if history.histories != "none" else None)
+    many = len(specs) > 1
     with store:
-        done = store.done()
-        plan = plan_sweep(cfg.amplitudes, cfg.frequencies, done)
-        n_total = done.size
-        n_done = int(done.sum())
+        views = {spec.name: store if k == 0 else store.group(spec.name)
+                 for k, spec in enumerate(specs)}
+        tasks, targets, n_done, n_total, stored = [], {}, 0, 0, {}
+        for spec in specs:
+            view = views[spec.name]
+            done = view.done()
+            plan = plan_sweep(cfg.amplitudes, cfg.frequencies, done, spec.name,
+                              spec.shares_zero_amplitude)
+            tasks.extend(plan.tasks)
+            for target, source in plan.copies.items():
+                targets.setdefault((spec.name, source), []).append(target)
+            n_done += int(done.sum())
+            n_total += done.size
+            stored[spec.name] = (view.read(), done) if done.any() else (None, done)
         _echo_err(_derived_summary(cfg), quiet)
-        _echo_err(f"{output}: {n_total} grid points, {n_done} already done, "
-                  f"{len(plan.tasks)} to compute on {n_jobs} worker(s)", quiet)
-        targets: dict = {}
-        for target, source in plan.copies.items():
-            targets.setdefault(source, []).append(target)
-        stored = store.read() if n_done else None
+        models = f" x {len(specs)} models ({', '.join(by_name)})" if many else ""
+        _echo_err(f"{output}: {n_total} grid points{models}, {n_done} already done, "
+                  f"{len(tasks)} to compute on {n_jobs} worker(s)", quiet)
 
-        def emit(i, j, values, result):
-            store.write_point(i, j, values, result.history if not values.get("shared") else None,
-                              history_attrs)
+        def emit(model, i, j, values, outcome):
+            record = outcome.history if not values.get("shared") else None
+            views[model].write_point(i, j, values, record, history_attrs if record else None)
             if as_json:
                 phys = ((cfg.amplitudes_physical[i], cfg.frequencies_physical[j])
                         if physical else None)
-                row = json_row(cfg.amplitudes[i], cfg.frequencies[j], values, result, phys)
+                row = json_row(cfg.amplitudes[i], cfg.frequencies[j], values, outcome, phys)
+                if model != "full":
+                    row.update({k: v for k, v in json_row_extra(values).items() if k not in row})
+                if many or model != "full":
+                    row["model"] = model
                 click.echo(json.dumps(row, allow_nan=False))
 
-        def emit_copies(source, values, result):
-            for (i, j) in targets.get(source, ()):
-                emit(i, j, {**values, "shared": 1}, result)
+        def emit_copies(model, source, values, outcome):
+            for (i, j) in targets.get((model, source), ()):
+                emit(model, i, j, {**values, "shared": 1}, outcome)
 
         # copies whose source finished in an earlier run
-        for source, tlist in targets.items():
+        for (model, source) in targets:
+            data, done = stored[model]
             if done[source]:
-                values = {name: stored[name][source].item() for name in stored
-                          if name in store.variables}
-                result = _stored_result(values)
-                emit_copies(source, values, result)
+                values = {name: data[name][source].item() for name in data
+                          if name in views[model].variables}
+                emit_copies(model, source, values, _stored_result(values))
 
         from tqdm import tqdm
-        bar = tqdm(total=len(plan.tasks), disable=True if quiet else None, file=sys.stderr,
+        bar = tqdm(total=len(tasks), disable=True if quiet else None, file=sys.stderr,
                    unit="pt", dynamic_ncols=True)
         try:
-            for task, result in iter_results(plan.tasks, cfg.params, cfg.protocol, options,
-                                             history, jobs=n_jobs):
-                values = point_values(result, cfg.scales, cfg.protocol.vibration_on)
-                emit(task.i, task.j, values, result)
-                emit_copies((task.i, task.j), values, result)
+            for task, outcome in iter_outcomes(tasks, by_name, cfg.params, cfg.protocol, options,
+                                               history, cfg.scales, cfg.study, jobs=n_jobs):
+                emit(task.model, task.i, task.j, outcome.values, outcome)
+                emit_copies(task.model, (task.i, task.j), outcome.values, outcome)
                 bar.update(1)
         except TimeoutError as exc:  # joblib's Dask backend: no worker connected in time
             bar.close()
@@ -245,14 +269,21 @@ def _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on):
                        "run the same command again to compute the rest", err=True)
             sys.exit(130)
         bar.close()
-        stored = store.read()
-    # the exit code speaks for the whole file, points of earlier runs included
-    final = stored["status"]
-    counts = Counter(Status(int(code)) for code in final.ravel() if code != Status.PENDING)
-    n_ill = int(stored["ill_conditioned"].sum())
-    summary = ", ".join(f"{n} {s.label}" for s, n in sorted(counts.items()))
-    _echo_err(f"{output}: {sum(counts.values())} of {final.size} points done"
-              + (f" ({summary}; {n_ill} ill-conditioned)" if summary else ""), quiet)
+        final = {name: view.read() for name, view in views.items()}
+    # the exit code speaks for the whole file, points of earlier runs and every model included
+    counts, n_ill, size = Counter(), 0, 0
+    for name, data in final.items():
+        model_counts = Counter(Status(int(code)) for code in data["status"].ravel()
+                               if code != Status.PENDING)
+        counts.update(model_counts)
+        size += data["status"].size
+        ill = int(data["ill_conditioned"].sum()) if "ill_conditioned" in data else 0
+        n_ill += ill
+        summary = ", ".join(f"{n} {s.label}" for s, n in sorted(model_counts.items()))
+        label = f" [{name}]" if many else ""
+        _echo_err(f"{output}{label}: {sum(model_counts.values())} of {data['status'].size} "
+                  "points done" + (f" ({summary}; {ill} ill-conditioned)" if summary else ""),
+                  quiet)
     failed = sum(counts[s] for s in FAILED)
     if fail_on != "never" and failed:
         click.echo(f"{failed} point(s) failed numerically "
@@ -265,13 +296,22 @@ def _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on):
         sys.exit(1)
 
 
+def json_row_extra(values: dict) -> dict:
+    """The values of a companion model's point for its ``--json`` row (JSON numbers)."""
+    return {k: (v if not (isinstance(v, float) and not np.isfinite(v)) else None)
+            for k, v in values.items() if k != "status"}
+
+
 def _dry_run(cfg, execution, as_json: bool) -> None:
     """Print what ``run`` would compute."""
-    plan = plan_sweep(cfg.amplitudes, cfg.frequencies)
+    specs = model_specs(cfg.model, cfg.study, cfg.units == "physical")
+    runs = sum(len(plan_sweep(cfg.amplitudes, cfg.frequencies, None, s.name,
+                              s.shares_zero_amplitude).tasks) for s in specs)
     summary = {
         "config": str(cfg.source), "units": cfg.units,
         "grid": {"amplitude": list(cfg.amplitudes), "frequency": list(cfg.frequencies)},
-        "points": len(cfg.amplitudes) * len(cfg.frequencies), "runs": len(plan.tasks),
+        "points": len(cfg.amplitudes) * len(cfg.frequencies), "runs": runs,
+        "models": [s.name for s in specs], "study": asdict(cfg.study),
         "dimensionless_parameters": asdict(cfg.params),
         "protocol": {"vibration_on": cfg.protocol.vibration_on,
                      "unloading_start": cfg.protocol.unloading_start,

@@ -52,6 +52,7 @@ import yaml
 
 from .solvers.result import HistoryOptions as OutputOptions
 from .solvers.result import SolverOptions
+from .models import ModelOptions, StudyOptions
 from .sweep import ExecutionOptions
 from .parameters import (JKR_PULL_OFF, MAX_AMPLITUDE, MAX_FREQUENCY, PRESETS, DimensionlessParameters, Protocol, RigParameters,
                          Scales, reference_scales, to_dimensionless)
@@ -61,7 +62,8 @@ SPACINGS = ("linear", "log")           #: grid axis table spacing choices
 SUFFIXES = (".toml", ".yaml", ".yml")  #: config file types
 MAX_GRID_POINTS = 1_000_000            #: largest len(amplitudes) * len(frequencies)
 
-_SECTIONS = ("parameters", "protocol", "grid", "solver", "output", "execution")
+_SECTIONS = ("parameters", "protocol", "grid", "model", "study", "solver", "output",
+             "execution")
 #: Sections that do not change results: left out of the fingerprint (a sweep may resume
 #: on another backend).
 _EXECUTION_SECTIONS = ("execution",)
@@ -117,6 +119,8 @@ class RunConfig:
     solver: SolverOptions
     output: OutputOptions
     execution: ExecutionOptions = field(default_factory=ExecutionOptions)
+    model: ModelOptions = field(default_factory=ModelOptions)
+    study: StudyOptions = field(default_factory=StudyOptions)
     rig: RigParameters | None = None
     scales: Scales | None = None
     amplitudes_physical: tuple[float, ...] | None = None
@@ -464,6 +468,12 @@ def config_from_dict(data: dict, source: str = "<dict>", overrides: Sequence[str
         units, params, rig, scales, resolved_parameters = _parameters(r, sections["parameters"])
         protocol, resolved_protocol = _protocol(r, sections["protocol"], units, rig)
         amplitudes, frequencies = _grid(r, sections["grid"], units)
+        model, resolved_model = _options(r, "model", sections["model"], ModelOptions)
+        resolved_model["kind"] = list(model.kind)
+        study, resolved_study = _options(r, "study", sections["study"], StudyOptions)
+        if study.kind == "preload" and model.kind != ("full",):
+            raise r.error("model.kind", "the preload study runs the full model only: "
+                          "leave model.kind out or set it to \"full\"", list(model.kind))
         solver, resolved_solver = _options(r, "solver", sections["solver"], SolverOptions)
         output, resolved_output = _options(r, "output", sections["output"], OutputOptions)
         execution, resolved_execution = _options(r, "execution", sections["execution"],
@@ -473,6 +483,7 @@ def config_from_dict(data: dict, source: str = "<dict>", overrides: Sequence[str
     amp_key, freq_key = _GRID_KEYS[units]
     resolved = {"parameters": resolved_parameters, "protocol": resolved_protocol,
                 "grid": {amp_key: amplitudes, freq_key: frequencies},
+                "model": resolved_model, "study": resolved_study,
                 "solver": resolved_solver, "output": resolved_output,
                 "execution": resolved_execution}
     physical = {}
@@ -491,7 +502,8 @@ def config_from_dict(data: dict, source: str = "<dict>", overrides: Sequence[str
                           f"must be at most {limit:g}", max(values))
     return RunConfig(source=source, units=units, params=params, protocol=protocol,
                      amplitudes=tuple(amplitudes), frequencies=tuple(frequencies), solver=solver,
-                     output=output, execution=execution, resolved=resolved, **physical)
+                     output=output, execution=execution, model=model, study=study,
+                     resolved=resolved, **physical)
 
 
 def _read(path: Path, source: str):
@@ -546,4 +558,9 @@ def config_fingerprint(cfg: RunConfig) -> str:
     """SHA-256 hex digest of the resolved config without its execution section: equal for
     configs that give equal results."""
     relevant = {k: v for k, v in cfg.resolved.items() if k not in _EXECUTION_SECTIONS}
+    # sections added later count only when they differ from their defaults, so that files of
+    # a full-model pull-off map written before them resume
+    for section, default in (("model", ModelOptions()), ("study", StudyOptions())):
+        if getattr(cfg, section) == default:
+            relevant.pop(section, None)
     return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode("utf-8")).hexdigest()

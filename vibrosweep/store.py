@@ -141,18 +141,36 @@ class ResultStore:
     """The result file of one sweep. Build it with :meth:`ResultStore.open`."""
 
     def __init__(self, path: Path, file: h5py.File, axes: Sequence[Axis],
-                 variables: Sequence[Variable]):
+                 variables: Sequence[Variable], groups: Mapping[str, Sequence[Variable]] = {},
+                 node: str = "/"):
         self.path = path
         self._file: h5py.File | None = file
+        self._node = node  # "/" or the name of a model group
+        self._owner: ResultStore | None = None  # the root store of a group's view
         self.axes = tuple(axes)
         self.variables = {v.name: v for v in variables}
+        self.groups = {name: tuple(v) for name, v in groups.items()}
         self.shape = tuple(len(a.values) for a in self.axes)
+        self._views: dict[str, ResultStore] = {}
+
+    def group(self, name: str) -> "ResultStore":
+        """The store of the model group ``name``: the same file, its own variables and
+        statuses (written, read and resumed like the root's). Closing the root closes it."""
+        if self._node != "/" or name not in self.groups:
+            raise KeyError(f"{self.path}: no model group {name!r}; groups: {sorted(self.groups)}")
+        if name not in self._views:
+            view = ResultStore(self.path, self._file, self.axes, self.groups[name], node=name)
+            view._owner = self
+            self._views[name] = view
+        return self._views[name]
 
     # ---------------------------------------------------------------- opening
     @classmethod
     def open(cls, path, *, axes: Sequence[Axis], variables: Sequence[Variable], fingerprint: str,
              attrs: dict, overwrite: bool = False,
-             extra_coords: Sequence[tuple[str, str, np.ndarray, str, str]] = ()) -> "ResultStore":
+             extra_coords: Sequence[tuple[str, str, np.ndarray, str, str]] = (),
+             groups: Mapping[str, Sequence[Variable]] = {},
+             group_attrs: Mapping[str, dict] = {}) -> "ResultStore":
         """Create the file, or reopen it to resume a sweep.
 
         path : str or Path
@@ -171,6 +189,12 @@ class ResultStore:
             instead of resuming it.
         extra_coords : sequence of (name, dim_name, values, units, long_name)
             1-D coordinates along one axis, e.g. the physical amplitude in µm.
+        groups : {name: sequence of Variable}
+            Further sets of results on the same grid, each in its own netCDF group with its
+            own copy of the axes, coordinates, ``status`` and histories (a companion model
+            beside the full one); :meth:`group` gives their stores.
+        group_attrs : {name: dict}
+            Attributes of each group (written at creation).
 
         Raises StoreMismatch (other fingerprint or layout), StoreCorrupt (not a readable
         vibrosweep file), OSError (missing folder, unwritable, locked by another process).
@@ -180,11 +204,22 @@ class ResultStore:
                      dict(a.attrs)) for a in axes]
         extra = [(n, d, np.asarray(v), u, ln) for n, d, v, u, ln in extra_coords]
         _validate_spec(axes, variables, extra)
+        taken = {a.name for a in axes} | {v.name for v in variables} | {e[0] for e in extra}
+        for name, group_vars in groups.items():
+            if name in taken | {HISTORIES} or not name or "/" in name:
+                raise ValueError(f"group name {name!r} clashes with a variable or is not a name")
+            _validate_spec(axes, group_vars, extra)
         _check_writable_folder(path)
         if path.exists() and not overwrite:
             file = _open_existing(path)
             try:
                 _check_existing(path, file, axes, variables, extra, fingerprint)
+                for name, group_vars in groups.items():
+                    node = file.get(name)
+                    if not isinstance(node, h5py.Group):
+                        raise StoreMismatch(f"{path}: has no model group {name!r}; it has "
+                                            "another layout")
+                    _check_existing(path, node, axes, group_vars, extra, fingerprint)
             except StoreError:
                 file.close()
                 raise
@@ -195,12 +230,15 @@ class ResultStore:
             except BaseException:
                 file.close()
                 raise
-            return cls(path, file, axes, variables)
+            return cls(path, file, axes, variables, groups)
         all_attrs = {"Conventions": "CF-1.8", **attrs, "fingerprint": fingerprint}
         tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
         try:
             with _open_h5(tmp, "w") as new:
                 _create_layout(new, axes, variables, extra, all_attrs)
+                for name, group_vars in groups.items():
+                    _create_layout(new.create_group(name), axes, group_vars, extra,
+                                   {**group_attrs.get(name, {}), "fingerprint": fingerprint})
             os.replace(tmp, path)
         except OSError as exc:
             tmp.unlink(missing_ok=True)
@@ -208,7 +246,7 @@ class ResultStore:
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
-        return cls(path, _open_existing(path), axes, variables)
+        return cls(path, _open_existing(path), axes, variables, groups)
 
     # ---------------------------------------------------------------- writing
     def write_point(self, i: int, j: int, values: Mapping[str, float | int],
@@ -228,7 +266,7 @@ class ResultStore:
         counts as done only once everything else of it is in the file, even if the process
         is killed in between.
         """
-        file = self._require_open()
+        file = self._require_node()
         if not (0 <= i < self.shape[0] and 0 <= j < self.shape[1]):
             raise IndexError(f"point ({i}, {j}) is outside the grid of shape {self.shape}")
         unknown = sorted(set(values) - set(self.variables))
@@ -239,7 +277,7 @@ class ResultStore:
         scalars = {name: _to_scalar(var, values.get(name)) for name, var in self.variables.items()}
         if file["status"][i, j] != 0:  # a rewrite: the point is not done while it changes
             file["status"][i, j] = 0
-            file.flush()
+            file.file.flush()
         group = f"{HISTORIES}/a{i:03d}_f{j:03d}"
         if history:
             self._write_history(file, i, j, history, history_attrs or {})
@@ -248,9 +286,9 @@ class ResultStore:
         for name, value in scalars.items():
             if name != "status":
                 file[name][i, j] = value
-        file.flush()  # everything else (raw data and the history's metadata) reaches the OS
+        file.file.flush()  # everything else (raw data, the history's metadata) reaches the OS
         file["status"][i, j] = scalars["status"]
-        file.flush()
+        file.file.flush()
 
     def _write_history(self, file, i, j, history, history_attrs) -> None:
         arrays = {name: np.asarray(a) for name, a in history.items()}
@@ -287,16 +325,16 @@ class ResultStore:
     # ---------------------------------------------------------------- reading
     def done(self) -> np.ndarray:
         """Bool array (n_amplitude, n_frequency): True where the point is computed (status != 0)."""
-        return self._require_open()["status"][()] != 0
+        return self._require_node()["status"][()] != 0
 
     def read(self) -> dict:
         """{name: array} of the axes, the extra coordinates and every variable."""
-        file = self._require_open()
+        file = self._require_node()
         return {name: dset[()] for name, dset in file.items() if isinstance(dset, h5py.Dataset)}
 
     def read_history(self, i: int, j: int) -> dict:
         """{name: 1-D array} of the history of point (i, j); KeyError if it has none."""
-        group = self._require_open().get(f"{HISTORIES}/a{i:03d}_f{j:03d}")
+        group = self._require_node().get(f"{HISTORIES}/a{i:03d}_f{j:03d}")
         if group is None:
             raise KeyError(f"{self.path}: point ({i}, {j}) has no history")
         return {name: dset[()] for name, dset in group.items() if name != "sample"}
@@ -304,11 +342,16 @@ class ResultStore:
     @property
     def attrs(self) -> dict:
         """The global attributes (strings as str, scalars as Python numbers)."""
-        return {k: _decode_attr(v) for k, v in self._require_open().attrs.items()}
+        return {k: _decode_attr(v) for k, v in self._require_node().attrs.items()}
 
     # ---------------------------------------------------------------- closing
     def close(self) -> None:
         """Flush and close the file; closing twice is fine."""
+        if self._owner is not None:  # a group's view: the root store owns the file
+            self._file = None
+            return
+        for view in self._views.values():
+            view._file = None
         if self._file is not None:
             self._file.close()
             self._file = None
@@ -323,6 +366,11 @@ class ResultStore:
         if self._file is None:
             raise ValueError(f"{self.path}: the result store is closed")
         return self._file
+
+    def _require_node(self) -> h5py.Group:
+        """The file's root group, or this view's model group."""
+        file = self._require_open()
+        return file if self._node == "/" else file[self._node]
 
 
 def _fill_value(dtype: str):

@@ -1,7 +1,9 @@
 """The sweep: turn a grid into independent runs, run them over worker processes, gather results.
 
-Nothing here reads or writes files: :func:`iter_results` yields ``(task, PointResult)`` as
-runs finish, and the caller (the CLI) stores each one at once.
+Nothing here reads or writes files: :func:`iter_outcomes` yields ``(task, PointOutcome)`` as
+points finish, for any mix of models (:mod:`vibrosweep.models`), and the caller (the CLI)
+stores each one at once. :func:`iter_results` is the same for the full model alone, yielding
+its ``PointResult`` objects.
 
 Work is sent to joblib in chunks of a few grid points, so that worker start-up and loading
 the compiled kernel from numba's cache are paid once per worker, not per point. The kernel is
@@ -13,12 +15,13 @@ from __future__ import annotations
 import math
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Iterable, Iterator, Sequence
+from typing import Callable, Iterable, Iterator, Mapping, Sequence
 
 import numpy as np
 from joblib import Parallel, delayed, parallel_config
 
-from .parameters import DimensionlessParameters, Protocol, Vibration
+from .models import ModelSpec, PointOutcome, StudyOptions, evaluate_point
+from .parameters import DimensionlessParameters, Protocol, Scales, Vibration
 from .solvers import HistoryOptions, PointResult, SolverOptions, solve
 from .solvers.envelope import warm_up as warm_envelope
 
@@ -96,12 +99,14 @@ def execution_backend(options: ExecutionOptions):
 
 @dataclass(frozen=True)
 class Task:
-    """One grid point: indices into the (amplitude, frequency) grid and its vibration."""
+    """One grid point of one model: indices into the (amplitude, frequency) grid, its
+    vibration and the model's name (:class:`vibrosweep.models.ModelSpec`)."""
 
     i: int
     j: int
     amplitude: float
     frequency: float
+    model: str = "full"
 
     @property
     def vibration(self) -> Vibration:
@@ -123,23 +128,25 @@ class Plan:
 
 
 def plan_sweep(amplitudes: Sequence[float], frequencies: Sequence[float],
-               done: np.ndarray | None = None) -> Plan:
-    """Tasks for every grid point not yet ``done``, sharing the amplitude-0 runs."""
+               done: np.ndarray | None = None, model: str = "full",
+               share_zero_amplitude: bool = True) -> Plan:
+    """Tasks of ``model`` for every grid point not yet ``done``, sharing the amplitude-0 runs
+    when ``share_zero_amplitude`` (the model's result then does not depend on frequency)."""
     done = np.zeros((len(amplitudes), len(frequencies)), bool) if done is None else done
     tasks, copies = [], {}
     for i, amp in enumerate(amplitudes):
         rest = None
         for j, freq in enumerate(frequencies):
-            if amp == 0.0:
+            if amp == 0.0 and share_zero_amplitude:
                 if rest is None:
                     rest = (i, j)
                     if not done[i, j]:
-                        tasks.append(Task(i, j, float(amp), float(freq)))
+                        tasks.append(Task(i, j, float(amp), float(freq), model))
                 elif not done[i, j]:
                     copies[(i, j)] = rest
                 continue
             if not done[i, j]:
-                tasks.append(Task(i, j, float(amp), float(freq)))
+                tasks.append(Task(i, j, float(amp), float(freq), model))
     return Plan(tuple(tasks), copies)
 
 
@@ -158,6 +165,12 @@ def _run_chunk(chunk: Sequence[Task], params, protocol, options, history):
     return [(task, solve(params, protocol, task.vibration, options, history)) for task in chunk]
 
 
+def _run_outcome_chunk(chunk: Sequence[Task], specs, params, protocol, options, history, scales,
+                       study):
+    return [(task, evaluate_point(specs[task.model], params, protocol, task.vibration, options,
+                                  history, scales, study)) for task in chunk]
+
+
 def chunked(tasks: Sequence[Task], jobs: int) -> list[list[Task]]:
     """Split tasks into chunks: about four per worker, at most 8 points each, so that results
     arrive (and are stored) steadily while per-call overhead stays small."""
@@ -167,24 +180,18 @@ def chunked(tasks: Sequence[Task], jobs: int) -> list[list[Task]]:
     return [list(tasks[s:s + size]) for s in range(0, len(tasks), size)]
 
 
-def iter_results(tasks: Sequence[Task], params: DimensionlessParameters, protocol: Protocol,
-                 options: SolverOptions, history: HistoryOptions,
-                 jobs: int = DEFAULT_JOBS) -> Iterator[tuple[Task, PointResult]]:
-    """Run ``tasks`` and yield ``(task, result)`` as each finishes (in completion order).
-
-    ``jobs = 1`` runs in this process. Otherwise joblib runs chunks on ``jobs`` workers with
-    whatever backend ``joblib.parallel_config`` selects (loky by default); when that backend
-    cannot return a generator, results come back in order instead.
-    """
+def _iterate(run_chunk: Callable, args: tuple, tasks: Sequence[Task], jobs: int,
+             needs_kernel: bool) -> Iterator:
     chunks = chunked(tasks, jobs)
     if not chunks:
         return
-    compile_kernel()
+    if needs_kernel:
+        compile_kernel()
     if jobs == 1 or len(chunks) == 1:
         for chunk in chunks:
-            yield from _run_chunk(chunk, params, protocol, options, history)
+            yield from run_chunk(chunk, *args)
         return
-    calls = [delayed(_run_chunk)(c, params, protocol, options, history) for c in chunks]
+    calls = [delayed(run_chunk)(c, *args) for c in chunks]
     jobs = min(jobs, len(chunks))  # no idle workers to start
     try:
         out: Iterable = Parallel(n_jobs=jobs, return_as="generator_unordered")(calls)
@@ -192,3 +199,29 @@ def iter_results(tasks: Sequence[Task], params: DimensionlessParameters, protoco
         out = Parallel(n_jobs=jobs)(calls)
     for chunk_results in out:
         yield from chunk_results
+
+
+def iter_results(tasks: Sequence[Task], params: DimensionlessParameters, protocol: Protocol,
+                 options: SolverOptions, history: HistoryOptions,
+                 jobs: int = DEFAULT_JOBS) -> Iterator[tuple[Task, PointResult]]:
+    """Run the full model at ``tasks`` and yield ``(task, result)`` as each finishes (in
+    completion order).
+
+    ``jobs = 1`` runs in this process. Otherwise joblib runs chunks on ``jobs`` workers with
+    whatever backend ``joblib.parallel_config`` selects (loky by default); when that backend
+    cannot return a generator, results come back in order instead.
+    """
+    yield from _iterate(_run_chunk, (params, protocol, options, history), tasks, jobs, True)
+
+
+def iter_outcomes(tasks: Sequence[Task], specs: Mapping[str, ModelSpec],
+                  params: DimensionlessParameters, protocol: Protocol, options: SolverOptions,
+                  history: HistoryOptions, scales: Scales | None = None,
+                  study: StudyOptions = StudyOptions(),
+                  jobs: int = DEFAULT_JOBS) -> Iterator[tuple[Task, PointOutcome]]:
+    """Evaluate ``tasks`` of any of the models in ``specs`` (by ``task.model``) and yield
+    ``(task, outcome)`` as each finishes, as :func:`iter_results` does. The compiled kernel is
+    loaded only when a task's model needs it (closed-form models do not)."""
+    needs_kernel = any(specs[t.model].needs_kernel for t in tasks)
+    yield from _iterate(_run_outcome_chunk, (specs, params, protocol, options, history, scales,
+                                             study), tasks, jobs, needs_kernel)

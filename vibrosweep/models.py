@@ -306,6 +306,7 @@ def _evaluate_preload(params, protocol, vibration, solver, history, scales, stud
     start = time.perf_counter()
     s = steady_oscillation(params, vibration, solver, study.max_periods)
     abar, f = s.mean_radius, vibration.frequency
+    steady = s.status == Status.STEADY
     values = dict(mean_radius=abar, radius_amplitude=s.radius_amplitude,
                   radius_amplitude_ratio=s.radius_amplitude / abar,
                   mean_indentation=s.mean_indentation,
@@ -314,14 +315,16 @@ def _evaluate_preload(params, protocol, vibration, solver, history, scales, stud
                   mean_spring_force=s.mean_spring_force,
                   floquet_multiplier=s.floquet_multiplier,
                   periods_integrated=s.periods_integrated,
-                  resonance_frequency=float(companion.resonance_frequency(abar, params.k)),
-                  linear_indentation_amplitude_ratio=float(
-                      companion.indentation_amplitude_ratio(f, abar, params.k, params.zeta)),
-                  linear_indentation_amplitude_ratio_with_spring=float(
-                      companion.indentation_amplitude_ratio_with_spring(
-                          f, abar, params.k, params.zeta)),
+                  resonance_frequency=math.nan, linear_indentation_amplitude_ratio=math.nan,
+                  linear_indentation_amplitude_ratio_with_spring=math.nan,
                   status=int(s.status), wall_time=time.perf_counter() - start,
                   n_steps=s.n_steps, n_rhs=s.n_rhs, shared=0)
+    if steady:  # the linear estimates at the orbit's mean radius
+        values["resonance_frequency"] = float(companion.resonance_frequency(abar, params.k))
+        values["linear_indentation_amplitude_ratio"] = float(
+            companion.indentation_amplitude_ratio(f, abar, params.k, params.zeta))
+        values["linear_indentation_amplitude_ratio_with_spring"] = float(
+            companion.indentation_amplitude_ratio_with_spring(f, abar, params.k, params.zeta))
     if scales is not None:
         values["mean_radius_mm"] = abar * scales.radius * 1e3
         values["indentation_amplitude_um"] = s.indentation_amplitude * scales.indentation * 1e6

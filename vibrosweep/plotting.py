@@ -18,7 +18,12 @@ Figure kinds (:data:`FIGURES`):
 - ``pull_off``     pull-off vs amplitude, one curve per frequency, measured points overlaid;
 - ``radius_force`` mean contact radius vs mean spring force through the test, with the raw
                    oscillating trace when the file has raw histories, JKR and Hertz curves;
-- ``history``      ā(t) and F̄_k(t) with vibration on, unloading start and pull-off marked.
+- ``history``      ā(t) and F̄_k(t) with vibration on, unloading start and pull-off marked;
+- ``resonance``    of a preload study: the steady amplitudes δ̃_A/X̃_b and ã_A/ā vs frequency,
+                   one curve per amplitude, beside the linear estimates.
+
+Companion models stored in the file's groups (``[model] kind`` lists) appear in ``pull_off``
+as further lines per frequency, one line style per model.
 """
 from __future__ import annotations
 
@@ -37,7 +42,9 @@ from .status import Status
 from .store import HISTORIES, StoreCorrupt, read_summary
 
 #: Figure kinds, in the order the command draws them.
-KINDS = ("map", "pull_off", "radius_force", "history")
+KINDS = ("map", "pull_off", "radius_force", "history", "resonance")
+#: Line styles of the models in ``pull_off`` (the file's root model is solid).
+MODEL_STYLES = {"full": "-", "high_frequency": "--", "shui2020": ":", "linear": "-."}
 
 #: Histories drawn at most per figure (spread over the grid); the command notes the rest.
 MAX_HISTORIES = 6
@@ -107,6 +114,7 @@ class ResultData:
     variables: dict  # name -> Quantity (2-D over amplitude × frequency, and the axes)
     histories: dict  # (i, j) -> group name under /histories
     history_mode: str | None  # "averaged", "raw" or None
+    models: dict = field(default_factory=dict)  # group name -> {name: Quantity} (companions)
     _cache: dict = field(default_factory=dict, repr=False)
 
     # ------------------------------------------------------------------ units
@@ -129,10 +137,22 @@ class ResultData:
         return self.variables["frequency_Hz" if self.physical else "frequency"]
 
     @property
+    def model(self) -> str:
+        """The model stored at the file's root ("full" for files without the attribute)."""
+        return str(self.attrs.get("model_kind", "full"))
+
+    @property
     def pull_off(self) -> Quantity:
-        if self.physical and "pull_off_N" in self.variables:
-            return self.variables["pull_off_N"]
-        return self.variables["pull_off"]
+        return self.model_pull_off(self.variables)
+
+    def model_pull_off(self, variables: dict) -> Quantity:
+        """The pull-off of a model's variables, physical when the run was."""
+        if self.physical and "pull_off_N" in variables:
+            return variables["pull_off_N"]
+        if "pull_off" not in variables:
+            raise MissingData(f"the {self.model} results have no pull-off "
+                              f"(study {self.attrs.get('study_kind', 'pull_off_map')})")
+        return variables["pull_off"]
 
     def frequency_to_axis(self, dimensionless):
         """Dimensionless f̃ → the frequency axis's units (Hz: f̃ ω_n / 2π)."""
@@ -225,13 +245,18 @@ def load_result(path) -> ResultData:
                         continue
                     histories[(i, j)] = name
                     modes.add("raw" if "radius" in sub else "averaged")
+            models = {name: {key: _quantity(obj) for key, obj in sub.items()
+                             if isinstance(obj, h5py.Dataset)}
+                      for name, sub in file.items()
+                      if isinstance(sub, h5py.Group) and "model_kind" in sub.attrs
+                      and "status" in sub}
     except OSError as exc:
         raise PlotInputError(f"{path}: cannot be read ({exc})") from None
     for name in ("amplitude", "frequency", "status"):
         if name not in variables:
             raise PlotInputError(f"{path}: has no {name!r} variable; not a vibrosweep result file")
     mode = "raw" if "raw" in modes else ("averaged" if modes else None)
-    return ResultData(path, attrs, variables, histories, mode)
+    return ResultData(path, attrs, variables, histories, mode, models)
 
 
 # ============================================================================ measured data
@@ -497,6 +522,7 @@ def pull_off_curves(result: ResultData, measured: Measured | None = None):
             ax.plot(x[ill[:, j]], col[ill[:, j]], "o", ms=9, mfc="none", mec=color)
     if ill is not None and ill.any():
         ax.plot([], [], "o", ms=9, mfc="none", mec="0.3", label="ill-conditioned")
+    _companion_lines(ax, result, x, freqs, colors, values)
     ax.axhline(JKR_PULL_OFF * fs, color="0.4", ls="--", lw=1.0,
                label="quasi-static JKR pull-off (3/2)")
     if measured is not None:
@@ -506,6 +532,31 @@ def pull_off_curves(result: ResultData, measured: Measured | None = None):
     ax.set_title("pull-off force vs vibration amplitude", fontsize=10)
     ax.legend(fontsize=8)
     return fig
+
+
+def _companion_lines(ax, result: ResultData, x, freqs, colors, values):
+    """The pull-offs of the companion models in the file's groups: the frequency's colour,
+    the model's line style; a log axis when they span far more than the root model's."""
+    drawn = []
+    for name, variables in result.models.items():
+        if "pull_off" not in variables:
+            continue
+        other = np.asarray(result.model_pull_off(variables).values, dtype=float)
+        style = MODEL_STYLES.get(name, "--")
+        for j in range(freqs.size):
+            col = other[:, j]
+            if np.isfinite(col).any():
+                ax.plot(x, col, ls=style, marker=".", ms=4, lw=1.2,
+                        color=colors.get(j, f"C{j % 10}"))
+        ax.plot([], [], ls=style, color="0.3", label=f"model {name}")
+        drawn.append(other)
+    if drawn:
+        ax.plot([], [], ls=MODEL_STYLES.get(result.model, "-"), marker="o", color="0.3",
+                label=f"model {result.model}")
+        everything = np.concatenate([values.ravel()] + [d.ravel() for d in drawn])
+        positive = everything[np.isfinite(everything) & (everything > 0)]
+        if positive.size and positive.max() > 30 * np.nanmax(values):
+            ax.set_yscale("log")
 
 
 def _overlay_measured(ax, measured: Measured, freqs, colors, uf):
@@ -679,13 +730,60 @@ def time_history_figure(result: ResultData, limit: int = MAX_HISTORIES):
     return fig
 
 
-# ============================================================================ later run kinds
+# ============================================================================ 5. preload study
 def preload_resonance_figure(result: ResultData):
-    """Resonance curves of a preload study (indentation amplitude vs frequency per preload,
-    with :func:`vibrosweep.companion.indentation_amplitude_ratio`). A later run kind: the
-    result files do not hold such a study yet."""
-    raise MissingData("preload-study resonance curves need a preload-study result file, "
-                      "which vibrosweep does not write yet")
+    """Resonance curves of a preload study: the steady indentation amplitude δ̃_A/X̃_b (top)
+    and contact-radius amplitude ã_A/ā (bottom, log) vs frequency, one curve per amplitude,
+    with the linear estimates at each point's mean radius — MODEL.md §4.2 as written
+    (dotted) and the full model linearised with its spring kept (dashed, the small-amplitude
+    limit) — and the linear contact resonance at the preload radius. Points that did not
+    settle onto a periodic state (status time_limit: e.g. a slowly modulated oscillation
+    near the resonance) or detached are left out and counted in the title."""
+    if result.attrs.get("study_kind") != "preload":
+        raise MissingData("resonance curves need a preload-study file ([study] kind = "
+                          "\"preload\")")
+    v = result.variables
+    ratio = np.asarray(v["indentation_amplitude_ratio"].values, float)
+    status = result.status()
+    steady = status == Status.STEADY
+    if not steady.any():
+        raise MissingData("no point of the preload study reached a periodic state yet")
+    fig = _new_figure(figsize=(7.0, 7.0), layout="constrained")
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    freq = np.asarray(result.frequency.values, float)
+    amp = result.amplitude
+    ua = "" if amp.units == "1" else f" {amp.units}"
+    radius_ratio = np.asarray(v["radius_amplitude_ratio"].values, float)
+    lin = np.asarray(v["linear_indentation_amplitude_ratio"].values, float)
+    lin_spring = np.asarray(v["linear_indentation_amplitude_ratio_with_spring"].values, float)
+    for i, a in enumerate(amp.values):
+        ok = steady[i]
+        if not ok.any():
+            continue
+        color = f"C{i % 10}"
+        top.plot(freq[ok], ratio[i, ok], "o-", ms=3, color=color, label=f"X = {a:.4g}{ua}")
+        top.plot(freq[ok], lin_spring[i, ok], "--", lw=1.0, color=color)
+        top.plot(freq[ok], lin[i, ok], ":", lw=1.0, color=color)
+        bottom.semilogy(freq[ok], radius_ratio[i, ok], "o-", ms=3, color=color)
+    top.plot([], [], "--", color="0.3", label="linear, spring kept (small-amplitude limit)")
+    top.plot([], [], ":", color="0.3", label="linear estimate, MODEL.md 4.2")
+    k = result.attr("dimensionless_k")
+    f_nc = float(companion.resonance_frequency(
+        companion.preload_radius(result.attr("dimensionless_preload")), k))
+    if math.isfinite(f_nc):
+        for ax in (top, bottom):
+            ax.axvline(float(result.frequency_to_axis(f_nc)), color="0.5", lw=0.8, ls="-.")
+        top.plot([], [], "-.", color="0.5", label="contact resonance at the preload radius")
+    top.set_yscale("log")
+    top.set_ylabel(_wrap(v["indentation_amplitude_ratio"].label))
+    bottom.set_ylabel(_wrap(v["radius_amplitude_ratio"].label))
+    bottom.set_xlabel(_wrap(result.frequency.label))
+    left_out = int((~steady).sum())
+    top.set_title("preload study: steady oscillation amplitudes"
+                  + (f"\n({left_out} of {steady.size} points not periodic or detached: left "
+                     "out)" if left_out else ""), fontsize=10)
+    top.legend(fontsize=7)
+    return fig
 
 
 #: kind -> figure function (the ``pull_off`` one also takes the measured points).
@@ -694,6 +792,7 @@ FIGURES = {
     "pull_off": pull_off_curves,
     "radius_force": radius_force_figure,
     "history": time_history_figure,
+    "resonance": preload_resonance_figure,
 }
 
 

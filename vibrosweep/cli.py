@@ -69,9 +69,10 @@ def _file_attrs(cfg) -> dict:
         "units_of_config": cfg.units,
         "status_meanings": json.dumps({s.label: STATUS_MEANING[s] for s in Status}),
         "study_kind": cfg.study.kind,
-        "models": [spec.name for spec in model_specs(cfg.model, cfg.study, False)],
+        # space-separated, like CF's flag_meanings: the root's model first, then the groups
+        "models": " ".join(spec.name for spec in model_specs(cfg.model, cfg.study, False)),
     }
-    attrs["model_kind"] = attrs["models"][0]
+    attrs["model_kind"] = attrs["models"].split()[0]
     if cfg.study.kind == "preload":
         attrs["title"] = "vibrosweep preload study"
     for name, value in asdict(cfg.params).items():

@@ -34,7 +34,8 @@ class BadInput(click.ClickException):
                    "pull_off_N (or dimensionless amplitude,frequency,pull_off), optional "
                    "pull_off_err_N / pull_off_err.")
 @click.option("--kind", "kinds", type=click.Choice(KINDS), multiple=True,
-              help="Draw only this kind (repeatable) [default: every kind the file can give].")
+              help="Draw only this kind (repeatable) [default: every kind of the file's study "
+                   "that it can give].")
 @click.option("-q", "--quiet", is_flag=True, help="No notes on stderr.")
 def plot(result, output_dir, fmt, measured, kinds, quiet):
     """Draw the figures of the result file RESULT into <stem>_<kind>.<format>.
@@ -42,7 +43,8 @@ def plot(result, output_dir, fmt, measured, kinds, quiet):
     Kinds: map (enhancement over amplitude x frequency with the contact resonance),
     pull_off (pull-off vs amplitude per frequency, measured points overlaid), radius_force
     (mean contact radius vs mean spring force, JKR and Hertz curves) and history (mean
-    radius and spring force vs time with the protocol's events). A kind the file cannot give
+    radius and spring force vs time with the protocol's events); for a preload study,
+    resonance (steady amplitudes vs frequency, linear estimates). A kind the file cannot give
     (e.g. no histories) is skipped with a note. The saved paths are printed on stdout.
     """
     from . import plotting
@@ -56,7 +58,7 @@ def plot(result, output_dir, fmt, measured, kinds, quiet):
     except plotting.PlotInputError as exc:
         raise BadInput(str(exc)) from None
     figures, reasons = {}, {}
-    for kind in kinds or KINDS:
+    for kind in kinds or plotting.default_kinds(data):
         try:
             figures[kind] = plotting.make_figure(kind, data, points)
         except plotting.MissingData as exc:

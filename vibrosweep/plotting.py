@@ -796,6 +796,13 @@ FIGURES = {
 }
 
 
+def default_kinds(result: ResultData) -> tuple[str, ...]:
+    """The kinds drawn when none is asked for: those of the file's study."""
+    if result.attrs.get("study_kind") == "preload":
+        return ("resonance",)
+    return tuple(k for k in KINDS if k != "resonance")
+
+
 def make_figure(kind: str, result: ResultData, measured: Measured | None = None):
     """The figure of one kind (MissingData if the file cannot give it)."""
     if kind == "pull_off":
@@ -805,6 +812,6 @@ def make_figure(kind: str, result: ResultData, measured: Measured | None = None)
 
 __all__ = ["KINDS", "FIGURES", "MAX_HISTORIES", "MissingData", "PlotInputError",
            "MatplotlibMissing", "Quantity", "ResultData", "Measured", "MEASURED_COLUMNS",
-           "require_matplotlib", "load_result", "read_measured", "enhancement_map",
+           "require_matplotlib", "default_kinds", "load_result", "read_measured", "enhancement_map",
            "pull_off_curves", "radius_force_figure", "time_history_figure",
            "preload_resonance_figure", "make_figure"]

@@ -94,7 +94,8 @@ def test_plot_saves_every_kind_as_stem_kind_png(files, tmp_path):
     result = invoke_plot(files["averaged"], "-o", tmp_path / "figs")
     assert result.exit_code == 0, result.output
     saved = result.stdout.split()
-    assert [Path(p).name for p in saved] == [f"averaged_{k}.png" for k in plotting.KINDS]
+    map_kinds = [k for k in plotting.KINDS if k != "resonance"]  # drawn for preload studies
+    assert [Path(p).name for p in saved] == [f"averaged_{k}.png" for k in map_kinds]
     for p in saved:
         data = Path(p).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
@@ -316,3 +317,61 @@ def test_a_bad_measured_file_is_exit_2_with_one_line(files, tmp_path, text, expe
     assert result.exit_code == 2
     assert expected in result.stderr, result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------------------ models, preload
+def test_companion_models_are_extra_lines_of_the_pull_off_figure(tmp_path):
+    config = dimensionless_config(tmp_path / "m.toml")
+    text = config.read_text().replace("[grid]", '[model]\nkind = ["full", "shui2020"]\n\n[grid]')
+    config.write_text(text)
+    out = run_sweep(config, tmp_path / "m.h5")
+    data = plotting.load_result(out)
+    assert set(data.models) == {"shui2020"}
+    fig = plotting.make_figure("pull_off", data)
+    texts = legend_texts(fig)
+    assert "model shui2020" in texts and "model full" in texts
+    ax = fig.axes[0]
+    assert ax.get_yscale() == "log"  # Shui's estimate is orders of magnitude above
+    dotted = [line for line in ax.get_lines() if line.get_linestyle() == ":"
+              and len(line.get_xdata()) == 3]
+    assert len(dotted) == 2  # one per frequency
+    want = np.asarray(data.models["shui2020"]["pull_off"].values)[:, 0]
+    np.testing.assert_allclose(dotted[0].get_ydata(), want)
+
+
+@pytest.fixture(scope="module")
+def preload_file(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("preload")
+    config = dimensionless_config(folder / "pre.toml")
+    text = config.read_text().replace("[grid]", '[study]\nkind = "preload"\n\n[grid]')
+    text = text.replace("amplitude = [0.0, 4.0, 8.0]", "amplitude = [0.05, 0.5]")
+    text = text.replace("frequency = [16.62, 25.0]", "frequency = [2.0, 4.0, 9.0, 12.0, 20.0]")
+    config.write_text(text)
+    return run_sweep(config, folder / "pre.h5")
+
+
+def test_resonance_curves_of_a_preload_study(preload_file):
+    data = plotting.load_result(preload_file)
+    fig = plotting.make_figure("resonance", data)
+    assert labels(fig) == {"indentation amplitude / X_b [1]", "radius amplitude / mean radius [1]",
+                           "vibration angular frequency 2 pi f / omega_n [1]"}
+    texts = legend_texts(fig)
+    assert "X = 0.05" in texts and "X = 0.5" in texts
+    assert any("spring kept" in t for t in texts)
+    top = fig.axes[0]
+    measured = [line for line in top.get_lines() if line.get_marker() == "o"]
+    np.testing.assert_allclose(measured[0].get_ydata(), np.asarray(
+        data.variables["indentation_amplitude_ratio"].values)[0][
+        np.asarray(data.status())[0] == 9])
+
+
+def test_a_preload_study_has_no_pull_off_figures(preload_file, tmp_path):
+    result = invoke_plot(preload_file, "-o", tmp_path)
+    assert result.exit_code == 0
+    assert [Path(p).name for p in result.stdout.split()] == ["pre_resonance.png"]
+    assert result.stderr == ""
+    asked = invoke_plot(preload_file, "-o", tmp_path, "--kind", "pull_off")
+    assert asked.exit_code == 2
+    assert "pull_off: the preload results have no pull-off" in asked.output
+    other = invoke_plot(preload_file, "-o", tmp_path, "--kind", "resonance", "--kind", "map")
+    assert other.exit_code == 0 and "map skipped" in other.stderr

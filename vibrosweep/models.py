@@ -21,7 +21,6 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
-import numpy as np
 
 from . import companion
 from .output import POINT_VARIABLES, PointVariable, point_values, variables_for

@@ -44,7 +44,11 @@ from .store import HISTORIES, StoreCorrupt, read_summary
 #: Figure kinds, in the order the command draws them.
 KINDS = ("map", "pull_off", "radius_force", "history", "resonance")
 #: Line styles of the models in ``pull_off`` (the file's root model is solid).
-MODEL_STYLES = {"full": "-", "high_frequency": "--", "shui2020": ":", "linear": "-."}
+MODEL_STYLES = {"full": "-", "high_frequency": "--", "shui2020": ":"}
+#: Line style of Shui et al.'s large-amplitude estimate in ``pull_off``.
+ESTIMATE_STYLE = "-."
+#: At most this many frequencies get a curve in ``pull_off`` (evenly spread over the grid).
+MAX_CURVES = 6
 
 #: Histories drawn at most per figure (spread over the grid); the command notes the rest.
 MAX_HISTORIES = 6
@@ -446,12 +450,13 @@ def enhancement_map(result: ResultData):
     if math.isfinite(k) and math.isfinite(preload) and preload < JKR_PULL_OFF:
         f0 = float(result.frequency_to_axis(companion.resonance_frequency(
             companion.preload_radius(preload), k)))
+        unit = "" if result.frequency.units == "1" else f" {result.frequency.units}"
         if y.min() <= f0 <= y.max():
             ax.axhline(f0, color="red", ls="--", lw=1.0)
             handles.append(Line2D([], [], color="red", ls="--", lw=1.0,
-                                  label=f"f_nc at the preload radius = {f0:.4g}"))
+                                  label=f"f_nc at the preload radius = {f0:.4g}{unit}"))
         else:
-            notes.insert(0, f"f_nc at the preload radius = {f0:.4g} "
+            notes.insert(0, f"f_nc at the preload radius = {f0:.4g}{unit} "
                             f"({'below' if f0 < y.min() else 'above'} the map)")
     note = "; ".join(notes)
     ax.scatter(np.repeat(x, y.size)[good.ravel()], np.tile(y, x.size)[good.ravel()], s=6,
@@ -509,7 +514,12 @@ def pull_off_curves(result: ResultData, measured: Measured | None = None):
     ill = None if ill is None else np.asarray(ill.values, int).astype(bool)
     uf = "" if result.frequency.units == "1" else f" {result.frequency.units}"
     colors = {}
-    for j, f in enumerate(freqs):
+    drawn = [j for j in range(freqs.size) if np.isfinite(values[:, j]).any()]
+    if len(drawn) > MAX_CURVES:
+        drawn = [drawn[k] for k in np.unique(np.round(np.linspace(0, len(drawn) - 1,
+                                                                  MAX_CURVES)).astype(int))]
+    for j in drawn:
+        f = freqs[j]
         col = values[:, j]
         if not np.isfinite(col).any():
             continue
@@ -522,34 +532,46 @@ def pull_off_curves(result: ResultData, measured: Measured | None = None):
             ax.plot(x[ill[:, j]], col[ill[:, j]], "o", ms=9, mfc="none", mec=color)
     if ill is not None and ill.any():
         ax.plot([], [], "o", ms=9, mfc="none", mec="0.3", label="ill-conditioned")
-    _companion_lines(ax, result, x, freqs, colors, values)
+    _companion_lines(ax, result, x, drawn, colors, values)
     ax.axhline(JKR_PULL_OFF * fs, color="0.4", ls="--", lw=1.0,
                label="quasi-static JKR pull-off (3/2)")
     if measured is not None:
         _overlay_measured(ax, measured, freqs, colors, uf)
     ax.set_xlabel(_wrap(result.amplitude.label))
     ax.set_ylabel(_wrap(po.label))
-    ax.set_title("pull-off force vs vibration amplitude", fontsize=10)
+    n_with = sum(np.isfinite(values[:, j]).any() for j in range(freqs.size))
+    ax.set_title("pull-off force vs vibration amplitude" + (
+        f" ({len(drawn)} of {n_with} frequencies)" if len(drawn) < n_with else ""), fontsize=10)
     ax.legend(fontsize=8)
     return fig
 
 
-def _companion_lines(ax, result: ResultData, x, freqs, colors, values):
-    """The pull-offs of the companion models in the file's groups: the frequency's colour,
-    the model's line style; a log axis when they span far more than the root model's."""
+def _companion_lines(ax, result: ResultData, x, columns, colors, values):
+    """The pull-offs of the companion models in the file's groups at the frequencies
+    ``columns``: the frequency's colour, the model's line style (and Shui et al.'s
+    large-amplitude estimate as written, dash-dotted); a log axis when they reach far above
+    the root model's."""
     drawn = []
+    fs, _ = result.force_scale
     for name, variables in result.models.items():
         if "pull_off" not in variables:
             continue
-        other = np.asarray(result.model_pull_off(variables).values, dtype=float)
-        style = MODEL_STYLES.get(name, "--")
-        for j in range(freqs.size):
-            col = other[:, j]
-            if np.isfinite(col).any():
-                ax.plot(x, col, ls=style, marker=".", ms=4, lw=1.2,
-                        color=colors.get(j, f"C{j % 10}"))
-        ax.plot([], [], ls=style, color="0.3", label=f"model {name}")
-        drawn.append(other)
+        curves = [(MODEL_STYLES.get(name, "--"), f"model {name}",
+                   np.asarray(result.model_pull_off(variables).values, dtype=float))]
+        if "large_amplitude_estimate" in variables:
+            estimate = np.asarray(variables["large_amplitude_estimate"].values, float) * fs
+            # it is 0 without vibration (it neglects the JKR terms): nothing to draw there
+            curves.append((ESTIMATE_STYLE, f"{name}: large-amplitude estimate",
+                           np.where(estimate > 0, estimate, np.nan)))
+        for style, label, other in curves:
+            for j in columns:
+                col = other[:, j]
+                if np.isfinite(col).any():
+                    ax.plot(x, col, ls=style, marker="." if style != ESTIMATE_STYLE else "",
+                            ms=4, lw=1.2 if style != ESTIMATE_STYLE else 0.8,
+                            color=colors.get(j, f"C{j % 10}"))
+            ax.plot([], [], ls=style, color="0.3", label=label)
+            drawn.append(other)
     if drawn:
         ax.plot([], [], ls=MODEL_STYLES.get(result.model, "-"), marker="o", color="0.3",
                 label=f"model {result.model}")
@@ -610,7 +632,7 @@ def radius_force_figure(result: ResultData, limit: int = MAX_HISTORIES):
     title = "contact radius vs spring force through the test"
     if result.history_mode == "raw":
         title += ("\n(thin: raw samples; thick: one-period average)" if averaged else
-                  "\n(raw samples; too sparse for period averages: raise raw_stride density)")
+                  "\n(raw samples; too sparse for period averages: lower output.raw_stride)")
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=7, loc="best")
     return fig

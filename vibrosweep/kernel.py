@@ -18,8 +18,12 @@ three physical states (x̃, x̃', ã); two quadrature states ∫F̃_k dt̃ and �
 Fallback: the L-stable Rosenbrock pair of Shampine & Reichelt (1997) ("ode23s", order 2 with a
 3rd-order error estimate), with the analytic Jacobian and ∂f/∂t̃. It is switched on when an
 explicit step keeps being rejected (:data:`MAX_REJECTS`) or the step size falls below
-:data:`H_MIN_EXPLICIT` × T̃, runs for :data:`ROSENBROCK_SPAN` × T̃ of simulated time, and hands
-back. Its stages are checked against the same domain.
+:data:`H_MIN_EXPLICIT` × τ, runs for :data:`ROSENBROCK_SPAN` × τ of simulated time, and hands
+back. Its stages are checked against the same domain. The time scale of these thresholds (and of
+:data:`VANISH_TIME`) is τ = min(T̃, 1) (:func:`threshold_time_scale`): the vibration period where
+it is the fast scale, the model's own unit 1/ω_n otherwise — a period far longer than the run
+(f̃ → 0) must not stretch them, or a slowly shrinking contact counts as vanished and a step of
+0.06 time units as a collapse.
 
 Averages on the fly
 -------------------
@@ -82,21 +86,32 @@ VARIATIONAL_SIZE = 14
 
 #: Contact radius [a_r] below which the sphere counts as detached (ã → 0 in finite time).
 A_DETACH = 1e-3
-#: A contact that would vanish at its present rate within this fraction of a period (of 1
-#: without vibration) counts as detached, since ã → 0 in finite time once G grows.
+#: A contact that would vanish at its present rate within this fraction of τ = min(T̃, 1) (see
+#: :func:`threshold_time_scale`) counts as detached, since ã → 0 in finite time once G grows.
 VANISH_TIME = 1e-6
 #: Consecutive rejected explicit steps that switch to the Rosenbrock fallback.
 MAX_REJECTS = 40
-#: Explicit step sizes below this fraction of the period (or of 1 without vibration) switch too.
+#: Explicit step sizes below this fraction of τ = min(T̃, 1) switch too.
 H_MIN_EXPLICIT = 1e-9
-#: Rosenbrock steps below this fraction of the period mean failure.
+#: Rosenbrock steps below this fraction of τ = min(T̃, 1) mean failure.
 H_MIN_IMPLICIT = 1e-14
-#: Simulated time, in periods, that the fallback runs before handing back to the explicit method.
+#: Simulated time, in units of τ = min(T̃, 1), that the fallback runs before handing back.
 ROSENBROCK_SPAN = 0.25
 
 _SQRT2 = math.sqrt(2.0)
 ROS_D = 1.0 / (2.0 + _SQRT2)
 ROS_E32 = 6.0 + _SQRT2
+
+
+@njit(cache=True)
+def threshold_time_scale(period):
+    """τ = min(T̃, 1) [-], the time unit of VANISH_TIME, H_MIN_* and ROSENBROCK_SPAN.
+
+    The fastest time scale the model has besides its stiff stretches: the vibration period when
+    it is shorter than 1/ω_n (the unit of t̃), else 1 (also without vibration, period 0)."""
+    if period > 0.0 and period < 1.0:
+        return period
+    return 1.0
 
 
 @njit(cache=True)
@@ -582,7 +597,7 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
     jac = np.empty((3, 3))
     dfdt = np.empty(3)
     wmat = np.empty((3, 3))
-    scale_t = m[M_PERIOD] if m[M_PERIOD] > 0.0 else 1.0
+    scale_t = threshold_time_scale(m[M_PERIOD])
     t = work[W_T]
     h = work[W_H]
     if iwork[I_FSAL_OK] == 0:
@@ -624,7 +639,7 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
             iwork[I_NREJ_ROW] += 1
             h *= step_factor(en, order_exp, False, True)
             # ã → 0 in finite time: when the contact would vanish at the present rate within
-            # a millionth of a period, the step collapse is the detachment itself
+            # a millionth of τ, the step collapse is the detachment itself
             if k[0, 2] < 0.0 and y[2] < -k[0, 2] * VANISH_TIME * scale_t:
                 work[W_T] = t
                 work[W_H] = h
@@ -719,6 +734,7 @@ def one_period(y, t0, t1, m, opts, stats, steps, replay):
     rtol = opts[O_RTOL]
     atol = opts[O_ATOL]
     period = t1 - t0
+    scale_t = threshold_time_scale(period)
     t = t0
     h = min(stats[P_H], period)
     if not rhs(t, y, m, k[0]):
@@ -759,9 +775,9 @@ def one_period(y, t0, t1, m, opts, stats, steps, replay):
             stats[P_REJECTED] += 1
             rejects_in_row += 1
             h *= step_factor(en, 0.2, False, True)
-            if k[0, 2] < 0.0 and y[2] < -k[0, 2] * VANISH_TIME * period:
+            if k[0, 2] < 0.0 and y[2] < -k[0, 2] * VANISH_TIME * scale_t:
                 return OP_DETACHED
-            if rejects_in_row > MAX_REJECTS or h < H_MIN_EXPLICIT * period:
+            if rejects_in_row > MAX_REJECTS or h < H_MIN_EXPLICIT * scale_t:
                 return OP_COLLAPSE
             continue
         t = t_next if last else t + h

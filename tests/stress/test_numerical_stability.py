@@ -298,18 +298,28 @@ def test_a_detachment_within_the_first_vibration_period_has_a_pull_off(frequency
     assert math.isfinite(result.pull_off), result
 
 
-@pytest.mark.xfail(strict=True, reason="bug: kernel.advance measures VANISH_TIME (and "
-                   "H_MIN_EXPLICIT) in vibration periods; with a period far longer than the run "
-                   "(f̃ = 1e-8) any shrinking contact counts as vanishing: detached at t = 119 "
-                   "instead of 219, with status detached")
-def test_a_vibration_much_slower_than_the_run_leaves_the_detachment_as_without_vibration():
+#: Vibrations far slower than the run (periods 6e4 to 6e12 time units; the run lasts ~220).
+#: X̃_b sin(f̃ t) stays below 2e-2 X̃_b over the run, so at X̃_b = 1e-9 the trajectory is the one
+#: without vibration to ~1e-9: the detachment time must agree to far better than 1e-3.
+CRAWLING = (1e-4, 1e-8, 1e-12)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("frequency", CRAWLING)
+def test_a_vibration_much_slower_than_the_run_leaves_the_detachment_as_without_vibration(
+        frequency, method):
+    """The kernel's vanish time and minimum steps are measured in τ = min(T̃, 1), not in
+    periods: measured in periods, f̃ = 1e-8 detached at t = 119 instead of 219 and f̃ = 1e-12
+    ended in solver_failure."""
     params = DimensionlessParameters(**STUDY)
-    still = solve(params, Protocol(0.0, 2.0), Vibration(0.0, 1.0),
-                  SolverOptions(error_estimate=False))
-    crawling = solve(params, Protocol(0.0, 2.0), Vibration(1e-9, 1e-8),
-                     SolverOptions(error_estimate=False))
-    assert still.status == Status.DETACHED
-    assert crawling.t_detach == pytest.approx(still.t_detach, rel=1e-3)
+    options = SolverOptions(method=method, error_estimate=False, max_wall_seconds=20.0)
+    still = solve(params, Protocol(0.0, 2.0), Vibration(0.0, 1.0), options)
+    crawling = solve(params, Protocol(0.0, 2.0), Vibration(1e-9, frequency), options)
+    assert still.status == crawling.status == Status.DETACHED, crawling.message
+    # measured: within 2e-13 (dopri5); the 1e-9 vibration and the tolerance allow far less
+    # than this 1e-8 (the vanish rule alone moves detachment by ~1e-6 time units in 220)
+    assert crawling.t_detach == pytest.approx(still.t_detach, rel=1e-8)
+    assert crawling.n_fallbacks == still.n_fallbacks
 
 
 #: Scenes where the cycle-skipping method ("auto" picks it) ended 0.3-9 % from brute force while

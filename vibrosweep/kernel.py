@@ -30,6 +30,8 @@ Averages on the fly
 Accepted step ends are nodes (t̃, I_F, F̃_k, I_a, ã) in a buffer covering the last period. The
 moving average over one period is M(t̃) = (I(t̃) − I(t̃ − T̃))/T̃, with I(t̃ − T̃) from cubic
 Hermite interpolation between nodes (I' = F̃_k is known exactly at nodes, so it is 4th order).
+Within the first period after onset the window reaches back into the rest before onset, which
+the driver seeds as a node at t̃_on − T̃ (constant F̃_k = F̃_c0, ã = ã0 there).
 The pull-off force is max M over the run, refined by a parabola through the three nodes around
 the maximum. Phase-aligned period averages (for histories) use the same Hermite interpolant on
 the step that crosses a period boundary t̃_on + nT̃.
@@ -445,8 +447,12 @@ def _ring_has_room(iwork, ring):
 def _record_moving_average(t1, y1, f1, a1, m, work, iwork, ring):
     """Push the node at t1 (room must have been made) and update the one-period moving
     averages, their maximum and the averages at the start of unloading. Windows that start
-    before work[W_WSTART] (vibration onset, or where the cycle-skipping method re-entered full
-    resolution) are not complete and are left out."""
+    before work[W_WSTART], the earliest time the ring's nodes cover, are not complete and are
+    left out. At the start of a run the ring holds a node one period before vibration onset
+    (the rest state before onset completes the first windows, see
+    :class:`vibrosweep.solvers.dopri5.Workspace`), so no window is left out; only after the
+    cycle-skipping method re-entered full resolution (no rest state before that) are the
+    windows of the first period left out."""
     n = iwork[I_RING_N]
     ring[n, R_T] = t1
     ring[n, R_IF] = y1[3]

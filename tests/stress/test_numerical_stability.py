@@ -56,21 +56,7 @@ def compiled_kernel():
     stress.warm_up()
 
 
-def known_bug(result: PointResult, protocol: Protocol, vibration: Vibration) -> bool:
-    """The signature of the bug pinned by
-    :func:`test_a_detachment_within_the_first_vibration_period_has_a_pull_off` (xfail): a run
-    that detaches less than one vibration period after onset has no complete one-period
-    moving average, and reports ``detached`` with a NaN pull-off. The property tests let it
-    through, so that they keep finding everything else; when the bug is fixed the xfail test
-    fails (strict) and this exception must go."""
-    return (result.status == Status.DETACHED and math.isnan(result.pull_off)
-            and vibration.amplitude > 0
-            and result.t_detach - protocol.vibration_on < vibration.period)
-
-
 def assert_contract(result, params, protocol, vibration, options, elapsed):
-    if known_bug(result, protocol, vibration):
-        return
     bad = stress.violations(result, protocol, options, elapsed, params)
     assert not bad, f"{bad}\nresult: {result}"
 
@@ -282,20 +268,24 @@ def test_when_the_explicit_step_collapses_mid_run_the_rosenbrock_fallback_carrie
     assert forced["pull_off"] == pytest.approx(reference.pull_off, rel=1e-4)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: a run that detaches within the first vibration "
-                   "period after onset reports status detached with a NaN pull-off "
-                   "(kernel._record_moving_average never completes a one-period window)")
+@pytest.mark.parametrize("method", ["auto", "dopri5", "envelope"])
 @pytest.mark.parametrize("frequency", [0.1, 0.3])
-def test_a_detachment_within_the_first_vibration_period_has_a_pull_off(frequency):
+def test_a_detachment_within_the_first_vibration_period_has_a_pull_off(frequency, method):
     """Inside the issue's ranges: k̃ = 1, r̃ = -3 detach ~15 time units after onset, shorter
-    than the period 2π/f̃ = 63 (f̃ = 0.1) or 21 (f̃ = 0.3)."""
+    than the period 2π/f̃ = 63 (f̃ = 0.1) or 21 (f̃ = 0.3). The window of the moving average
+    then reaches back into the rest before onset (its value is checked against an independent
+    one in tests/unit/test_kernel.py)."""
     params = DimensionlessParameters(**{**STUDY, "k": 1.0, "rate": -3.0})
     protocol = Protocol(0.0, 0.5)
     vibration = Vibration(0.5, frequency)
-    result = solve(params, protocol, vibration, SolverOptions(max_wall_seconds=MAX_WALL))
+    options = SolverOptions(method=method, max_wall_seconds=MAX_WALL)
+    start = time.perf_counter()
+    result = solve(params, protocol, vibration, options)
+    assert_contract(result, params, protocol, vibration, options, time.perf_counter() - start)
     assert result.status == Status.DETACHED
     assert result.t_detach < vibration.period  # the scene is what it claims
     assert math.isfinite(result.pull_off), result
+    assert math.isfinite(result.pull_off_error) and not result.ill_conditioned
 
 
 #: Vibrations far slower than the run (periods 6e4 to 6e12 time units; the run lasts ~220).

@@ -154,6 +154,16 @@ for method in ("dopri5", "rosenbrock"):
     out[method] = dict(steps=r.n_steps, rejected=r.n_rejected, peak=r.peak_mean_force,
                        abar=r.abar_before_unload, t=r.t_final,
                        hist=[list(map(float, v)) for v in r.history.values()])
+# a detachment within the first period after onset (the window completed by the rest state)
+first = DimensionlessParameters(k=1.0, zeta=0.0317, v0=9.168e-4, alpha=0.531, preload=-6.547,
+                                rate=-3.0)
+for method in ("dopri5", "envelope"):
+    r = solve(first, Protocol(0.0, 0.5), Vibration(0.5, 0.3),
+              SolverOptions(method=method, rtol=1e-6, atol=1e-9, error_estimate=False),
+              HistoryOptions("averaged"))
+    out["first period " + method] = dict(
+        steps=r.n_steps, rejected=r.n_rejected, peak=r.peak_mean_force, pull_off=r.pull_off,
+        abar=r.abar_before_unload, t=r.t_final, hist=[list(map(float, v)) for v in r.history.values()])
 print(json.dumps(out))
 """
 
@@ -171,10 +181,111 @@ def _run_twin(disable_jit: bool):
 def test_compiled_kernel_matches_its_plain_python_twin():
     compiled = _run_twin(False)
     python = _run_twin(True)
-    for method in ("dopri5", "rosenbrock"):
+    vibration = Vibration(0.5, 0.3)
+    ref = window_reference(FIRST_PERIOD, FIRST_PROTOCOL, vibration, vibration.period)
+    for method in ("first period dopri5", "first period envelope"):
+        for run in (compiled, python):
+            assert run[method]["pull_off"] == pytest.approx(ref["pull_off"], rel=WINDOW_RTOL)
+    for method in ("dopri5", "rosenbrock", "first period dopri5", "first period envelope"):
         c, p = compiled[method], python[method]
         assert c["steps"] == p["steps"] and c["rejected"] == p["rejected"]
         assert c["peak"] == pytest.approx(p["peak"], rel=1e-12)
         assert c["abar"] == pytest.approx(p["abar"], rel=1e-12)
         for hc, hp in zip(c["hist"], p["hist"]):
             np.testing.assert_allclose(hc, hp, rtol=1e-12)
+
+
+# ---- the moving average within the first period after onset --------------------------------
+# The one-period window of the pull-off reaches back before vibration onset, where the sphere
+# sits at rest at the preload (the relaxed start): M(t) = (1/T) ∫_{t−T}^{t} F_k dt with
+# F_k = F_c0 and a = a0 for t < t_on. The references below compute that from scipy's DOP853
+# (rtol 1e-12) with ∫F_k and ∫a as extra states, on a dense grid, independently of the kernel.
+FIRST_PERIOD = DimensionlessParameters(k=1.0, zeta=0.0317, v0=9.168e-4, alpha=0.531,
+                                       preload=-6.547, rate=-3.0)  # detaches ~15.7 after onset
+FIRST_PROTOCOL = Protocol(vibration_on=0.0, unloading_start=0.5)
+
+
+def window_reference(params, protocol, vibration, period):
+    """Max over the run of the ``period``-window average of F_k (rest before onset), with its
+    time, the detachment time (ã = 1e-3) and the averages of ã and F_k at unloading start."""
+    init = ph.initial_state(params)
+    f0, a0, t_on = params.preload, init.radius, protocol.vibration_on
+
+    def rhs(t, y):
+        xk = float(ph.spring_top_position(t, init.spring_top, params, protocol))
+        return np.array([*ph.full_model_rhs(t, y[:3], params, vibration, protocol,
+                                            init.spring_top),
+                         float(ph.spring_reaction(y[0], xk, params.k)), y[2]])
+
+    def gone(t, y):
+        return y[2] - K.A_DETACH
+    gone.terminal = True
+    y = np.array([*init.y, 0.0, 0.0])
+    pieces = []
+    for t0, t1, events in ((t_on, protocol.unloading_start, None),
+                           (protocol.unloading_start, 1e4, gone)):
+        sol = solve_ivp(rhs, (t0, t1), y, method="DOP853", rtol=1e-12, atol=1e-14,
+                        dense_output=True, events=events)
+        assert sol.status >= 0, sol.message
+        pieces.append(sol)
+        y = sol.y[:, -1]
+    assert pieces[-1].status == 1  # detached
+
+    def integrals(t):
+        if t <= t_on:
+            return np.array([(t - t_on) * f0, (t - t_on) * a0])
+        return next(s for s in pieces if t <= s.t[-1]).sol(t)[3:5]
+
+    def average(t):
+        return (integrals(t) - integrals(t - period)) / period
+
+    t_det = pieces[-1].t[-1]
+    grid = np.unique(np.concatenate([np.linspace(t_on, t_det, 20001)] + [s.t for s in pieces]))
+    forces = np.array([average(t)[0] for t in grid[grid <= t_det]])
+    j = int(np.argmax(forces))
+    abar_u, fbar_u = average(protocol.unloading_start)[::-1]
+    return dict(pull_off=forces[j], t_pull_off=grid[j], t_detach=t_det, abar_u=abar_u,
+                fbar_u=fbar_u)
+
+
+#: The pull-off window ends at detachment, which the kernel finds by A_DETACH or by the vanish
+#: rule (ã < |ã'| 1e-6): the two ends differ by ~3e-7 time units, ~1e-7 of the window's
+#: integral (measured 0.7-1.6e-7 at rtol 1e-9 and 1e-6). 1e-6 leaves a factor of 6.
+WINDOW_RTOL = 1e-6
+
+
+@pytest.mark.parametrize("method", ["dopri5", "envelope"])
+@pytest.mark.parametrize("frequency", [0.1, 0.3])
+def test_a_detachment_within_the_first_period_has_the_rest_completed_window_average(
+        method, frequency):
+    vibration = Vibration(0.5, frequency)
+    ref = window_reference(FIRST_PERIOD, FIRST_PROTOCOL, vibration, vibration.period)
+    assert ref["t_detach"] < vibration.period  # the scene is what it claims
+    res = solve(FIRST_PERIOD, FIRST_PROTOCOL, vibration,
+                SolverOptions(method=method, rtol=1e-8, atol=1e-11, error_estimate=False))
+    assert res.status.label == "detached" and res.method == method
+    assert res.pull_off == pytest.approx(ref["pull_off"], rel=WINDOW_RTOL)
+    assert res.t_pull_off == pytest.approx(ref["t_pull_off"], abs=1e-3)
+    assert res.t_detach == pytest.approx(ref["t_detach"], rel=1e-6)
+    # the averages over the (rest-completed) period before unloading at t = 0.5
+    assert res.fbar_before_unload == pytest.approx(ref["fbar_u"], rel=1e-9)
+    assert res.abar_before_unload == pytest.approx(ref["abar_u"], rel=1e-9)
+
+
+@pytest.mark.parametrize("frequency", [0.3, 2.0, 1e-8])
+def test_at_vanishing_amplitude_the_pull_off_is_the_window_average_without_vibration(frequency):
+    """X_b = 1e-9 against the trajectory without vibration averaged over the same window
+    (T = 21 and 1e8 reach back before onset, T = 3.1 does not, at the maximum): the two
+    differ by O(X_b)."""
+    vibration = Vibration(1e-9, frequency)
+    ref = window_reference(FIRST_PERIOD, FIRST_PROTOCOL, Vibration(0.0, frequency),
+                           vibration.period)
+    res = solve(FIRST_PERIOD, FIRST_PROTOCOL, vibration,
+                SolverOptions(method="dopri5", rtol=1e-8, atol=1e-11, error_estimate=False))
+    assert res.status.label == "detached"
+    f0 = FIRST_PERIOD.preload
+    # measured against the rest value: at T = 6e8 the pull-off is F_c0 + ~1e-7
+    assert res.pull_off - f0 == pytest.approx(ref["pull_off"] - f0, rel=WINDOW_RTOL * 10)
+    assert res.fbar_before_unload == pytest.approx(f0, rel=1e-9)  # a constant signal: F_c0
+    assert res.abar_before_unload == pytest.approx(ph.initial_state(FIRST_PERIOD).radius,
+                                                   rel=1e-9)

@@ -42,7 +42,19 @@ def model_array(params: DimensionlessParameters, protocol: Protocol, vibration: 
 
 
 class Workspace:
-    """The kernel's in-place state for one run: state vector, stages, counters, buffers."""
+    """The kernel's in-place state for one run: state vector, stages, counters, buffers.
+
+    The one-period moving average M(t̃) = (1/T̃) ∫_{t̃−T̃}^{t̃} F̃_k dt̃ (and that of ã) is defined
+    at every t̃ ≥ t̃_on, also within the first period of vibration: before vibration onset the
+    sphere sits at rest at the preload (MODEL.md §3: the run starts from the fully relaxed
+    state, an exact equilibrium; the protocol holds it there during the relaxation wait), so
+    a window that reaches back before t̃_on is completed with that constant rest state,
+    F̃_k = F̃_c0 and ã = ã0. This is what a load cell read through a one-period moving average
+    shows. It is seeded as a ring node at t̃_on − T̃ with the quadratures' values −F̃_c0 T̃ and
+    −ã0 T̃: between two nodes with equal slopes the kernel's cubic Hermite interpolant is exactly
+    the constant rest state's linear integral. (After a jump of the cycle-skipping method
+    there is no such rest state: :meth:`jump` restarts the window empty.)
+    """
 
     def __init__(self, params, protocol, vibration, options: SolverOptions,
                  history: HistoryOptions, implicit_only: bool = False):
@@ -66,7 +78,8 @@ class Workspace:
         self.work[K.W_H] = self.period / 100.0 if vibrating else 1e-2
         self.work[K.W_MAXM] = -math.inf
         self.work[K.W_TSTOP] = math.inf
-        self.work[K.W_WSTART] = t0
+        # the moving-average window may reach back to t0 − T̃: the rest before onset
+        self.work[K.W_WSTART] = t0 - self.period
         self.work[K.W_BLOCK_T] = t0
         self.work[K.W_BLOCK_IF] = 0.0
         self.work[K.W_BLOCK_IA] = 0.0
@@ -76,8 +89,16 @@ class Workspace:
         self.iwork = np.zeros(K.IWORK_SIZE, dtype=np.int64)
         self.iwork[K.I_RAW_STRIDE] = history.raw_stride
         self.ring = np.empty((1024, 5))
-        self.ring[0] = (t0, 0.0, f0, 0.0, init.radius)
-        self.iwork[K.I_RING_N] = 1
+        if vibrating:
+            # rest node one period before onset (see the class docstring); the integrals are 0
+            # at t0, so ∫_{t0−T̃}^{t0} F̃_k dt̃ = F̃_c0 T̃ puts the node at −F̃_c0 T̃
+            self.ring[0] = (t0 - self.period, -f0 * self.period, f0,
+                            -init.radius * self.period, init.radius)
+            self.ring[1] = (t0, 0.0, f0, 0.0, init.radius)
+            self.iwork[K.I_RING_N] = 2
+        else:
+            self.ring[0] = (t0, 0.0, f0, 0.0, init.radius)
+            self.iwork[K.I_RING_N] = 1
         self.history_mode = history.histories
         if history.histories == "raw":
             self.hist = np.empty((history.raw_max_samples + 1, K.HIST_RAW_COLS))

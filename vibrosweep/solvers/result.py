@@ -101,7 +101,9 @@ class PointResult:
     """Outcome of one run of the full model (all values dimensionless).
 
     pull_off is the maximum over the run of the one-period moving average of the spring
-    reaction F̃_k; it is NaN unless ``status`` is ``DETACHED``. pull_off_error is the absolute
+    reaction F̃_k, the window completed with the rest state (F̃_k = F̃_c0) where it reaches back
+    before vibration onset (see :class:`vibrosweep.solvers.dopri5.Workspace`); it is finite
+    when ``status`` is ``DETACHED`` and NaN otherwise. pull_off_error is the absolute
     error estimate (NaN when no second solve was made); ill_conditioned says the pull-off
     jumped between tolerances. periods_skipped counts the vibration periods the cycle-skipping
     method did not integrate, dwell_skipped those of them in the dwell before unloading.

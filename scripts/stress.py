@@ -38,8 +38,8 @@ METHODS = ("auto", "envelope", "dopri5")
 #: Accepted steps one draw may take by the time-limit design (~1e5 steps ≈ 0.3 s): t_end is cut
 #: so that a brute-force run at ~(1.6 f̃ + 25) steps per unit time stays near it.
 STEP_DESIGN = 1e5
-#: Slack over ``max_wall_seconds`` a run may take: the limit is checked between kernel calls
-#: of 50 000 steps, and a second solve (error estimate) has its own budget.
+#: Slack over ``max_wall_seconds`` a point may take: the limit (one deadline for all of a
+#: point's solves) is checked between kernel calls of 50 000 steps and between macro-steps.
 WALL_SLACK = 2.0
 
 
@@ -99,9 +99,13 @@ def violations(result: PointResult, protocol: Protocol, options: SolverOptions,
     lost = status in (Status.DETACHED, Status.DETACHED_AT_ONSET)
     if math.isfinite(result.t_detach) != lost:
         bad.append(f"t_detach = {result.t_detach!r} with status {status.label}")
+    estimate_missing = "no error estimate" in result.message
     if options.error_estimate and detached and not result.ill_conditioned and not (
-            math.isfinite(result.pull_off_error) and result.pull_off_error >= 0):
+            math.isfinite(result.pull_off_error) and result.pull_off_error >= 0) and not (
+            estimate_missing and math.isnan(result.pull_off_error)):
         bad.append(f"pull_off_error = {result.pull_off_error!r} after an error estimate")
+    if estimate_missing and (result.ill_conditioned or not math.isnan(result.pull_off_error)):
+        bad.append("the message says the error estimate is missing, the numbers do not")
     for f in fields(PointResult):
         value = getattr(result, f.name)
         if isinstance(value, float) and math.isinf(value):
@@ -128,7 +132,7 @@ def violations(result: PointResult, protocol: Protocol, options: SolverOptions,
             protocol.vibration_on <= result.t_detach <= protocol.unloading_start):
         bad.append(f"detached_at_onset at {result.t_detach!r} outside "
                    f"[{protocol.vibration_on!r}, {protocol.unloading_start!r}]")
-    limit = options.max_wall_seconds * (2 if options.error_estimate else 1) + WALL_SLACK
+    limit = options.max_wall_seconds + WALL_SLACK
     if result.wall_time > limit:
         bad.append(f"wall_time {result.wall_time:.2f} s > {limit:.2f} s")
     if elapsed is not None and elapsed > limit + 0.5:

@@ -2,6 +2,7 @@
 method at the same tolerance, finite differences of the period map, and the true error for the
 error estimate."""
 import json
+import math
 import os
 import subprocess
 import sys
@@ -141,6 +142,7 @@ def test_replayed_period_map_is_smooth_and_its_monodromy_is_the_jacobian():
 
 PERIOD_TWIN = r"""
 import json
+import math
 import numpy as np
 from vibrosweep.parameters import DimensionlessParameters, Protocol, Vibration
 from vibrosweep.physics import initial_state
@@ -172,3 +174,76 @@ def test_period_map_kernel_matches_its_plain_python_twin():
         assert proc.returncode == 0, proc.stderr[-2000:]
         runs.append(np.array(json.loads(proc.stdout)))
     np.testing.assert_allclose(runs[0], runs[1], rtol=1e-12, atol=1e-14)
+
+
+# ---- one wall-clock deadline per point ---------------------------------------------------------
+#: A dwell of 1e5 time units at f = 16.62 (2.6e5 periods): cycle skipping takes ~0.05 s, brute
+#: force ~30 s, so a brute-force stretch that ignored the point's deadline would overrun it.
+LONG_DWELL = (DimensionlessParameters(k=0.0774, zeta=0.0317, v0=9.168e-4, alpha=0.531,
+                                      preload=-6.547, rate=-1.0),
+              Protocol(0.0, 1e5), Vibration(8.0, 16.62))
+BUDGET = 1.0
+#: The kernel checks the clock between calls of 50 000 steps (~0.05 s here, measured) and the
+#: envelope between macro-steps; 0.3 s is six such calls.
+WALL_SLACK = 0.3
+
+
+def _give_up_on(monkeypatch, calls, delay=0.0):
+    """Make the cycle-skipping method give up (forcing its brute-force fallback) on the given
+    call numbers, after ``delay`` seconds of wall time."""
+    import time
+
+    from vibrosweep.solvers import envelope
+    real = envelope._EnvelopeRun.solve
+    count = []
+
+    def solve_or_give_up(self):
+        count.append(1)
+        if len(count) in calls:
+            time.sleep(delay)
+            return None
+        return real(self)
+    monkeypatch.setattr(envelope._EnvelopeRun, "solve", solve_or_give_up)
+
+
+def _timed_solve(options):
+    import time
+    start = time.perf_counter()
+    res = solve(*LONG_DWELL, options)
+    return res, time.perf_counter() - start
+
+
+def test_the_brute_force_fallback_keeps_the_points_deadline(monkeypatch):
+    """The cycle-skipping method gives up after 0.6 s: its brute-force fallback gets the rest
+    of the budget, not a new one (before: 0.6 s + a full 1.0 s)."""
+    _give_up_on(monkeypatch, {1}, delay=0.6 * BUDGET)
+    res, elapsed = _timed_solve(SolverOptions(method="envelope", max_wall_seconds=BUDGET))
+    assert res.status == Status.WALL_TIME_LIMIT and res.method == "envelope(fallback: dopri5)"
+    assert res.wall_time <= elapsed <= BUDGET + WALL_SLACK
+    assert res.wall_time >= BUDGET  # it did run to the deadline
+
+
+def test_the_second_solve_keeps_the_points_deadline_and_leaves_the_estimate_missing(
+        monkeypatch):
+    """The first solve detaches in ~0.05 s; the second (rtol/10) is forced into brute force,
+    which would take ~30 s: it stops at the point's deadline, and the point keeps its status
+    and pull-off with the error estimate missing, not flagged ill-conditioned."""
+    _give_up_on(monkeypatch, {2})
+    res, elapsed = _timed_solve(SolverOptions(method="envelope", max_wall_seconds=BUDGET))
+    assert res.status == Status.DETACHED and res.method == "envelope"
+    assert math.isfinite(res.pull_off)
+    assert math.isnan(res.pull_off_error) and not res.ill_conditioned
+    assert "no error estimate" in res.message and "wall_time_limit" in res.message
+    assert BUDGET <= res.wall_time <= elapsed <= BUDGET + WALL_SLACK
+
+
+def test_a_second_solve_out_of_steps_leaves_the_estimate_missing(reference_cases):
+    """max_steps between the two solves' needs (32 258 steps at rtol 1e-6 on "short", more
+    at 1e-7): the estimate is missing, the first solve's result stands."""
+    case = reference_cases["short"]
+    first = solve(*_case(case), SolverOptions(method="dopri5", error_estimate=False))
+    steps = int(first.n_steps * 1.2)
+    res = solve(*_case(case), SolverOptions(method="dopri5", max_steps=steps))
+    assert res.status == Status.DETACHED and res.pull_off == first.pull_off
+    assert math.isnan(res.pull_off_error) and not res.ill_conditioned
+    assert "no error estimate" in res.message and "step_limit" in res.message

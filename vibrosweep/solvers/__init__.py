@@ -7,6 +7,7 @@ step collapse): those are statuses.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import replace
 
 from ..parameters import DimensionlessParameters, Protocol, Vibration
@@ -63,6 +64,11 @@ def _pull_off_cycle(result: PointResult, protocol: Protocol, vibration: Vibratio
     return math.floor((result.t_pull_off - protocol.vibration_on) / vibration.period)
 
 
+#: Statuses of the second solve (at rtol/10) that say only that its budget ran out: the error
+#: estimate is then missing, which says nothing about the conditioning of the point.
+_OUT_OF_BUDGET = (Status.WALL_TIME_LIMIT, Status.STEP_LIMIT)
+
+
 def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibration,
           options: SolverOptions = SolverOptions(),
           history: HistoryOptions = HistoryOptions()) -> PointResult:
@@ -70,21 +76,38 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
 
     With ``options.error_estimate`` a detached run is solved again at a tenth of the
     tolerances (no histories): ``pull_off_error`` = |P(rtol) − P(rtol/10)| estimates the error
-    of the reported P(rtol), and ``ill_conditioned`` is set when the two detach in different
-    vibration cycles or differ by more than max(100 rtol, 1e-4) relative.
+    of the reported P(rtol), and ``ill_conditioned`` is set when the second solve does not
+    detach or the two differ by more than max(100 rtol, 1e-4) relative.
+
+    ``options.max_wall_seconds`` is one deadline for the whole point: the first solve, the
+    cycle-skipping method's fallback to brute force and the second solve all stop at it
+    (``wall_time`` is the point's total). When the second solve runs out of its budget (the
+    deadline or ``max_steps``) the estimate is missing: ``pull_off_error`` stays NaN,
+    ``ill_conditioned`` False, the first solve's status and pull-off are kept and the message
+    says so.
     """
     name = select_method(options, params, vibration)
     try:
         method = METHODS[name]
     except KeyError:
         raise ValueError(f"unknown solver method {name!r}: choose one of {METHOD_NAMES}") from None
-    result = method(params, protocol, vibration, options, history)
+    start = time.perf_counter()
+    deadline = start + options.max_wall_seconds
+    result = method(params, protocol, vibration, options, history, deadline=deadline)
     if not (options.error_estimate and result.status == Status.DETACHED):
         return result
+    if time.perf_counter() >= deadline:
+        return replace(result, wall_time=time.perf_counter() - start,
+                       message=result.message + "; no error estimate: no wall time left for "
+                       "the solve at rtol/10")
     tight = replace(options, rtol=max(options.rtol / 10, 1e-14),
                     atol=max(options.atol / 10, 1e-16), error_estimate=False)
-    second = method(params, protocol, vibration, tight, HistoryOptions())
-    wall = result.wall_time + second.wall_time
+    second = method(params, protocol, vibration, tight, HistoryOptions(), deadline=deadline)
+    wall = time.perf_counter() - start
+    if second.status in _OUT_OF_BUDGET:
+        return replace(result, wall_time=wall,
+                       message=result.message + f"; no error estimate: the solve at rtol/10 "
+                       f"stopped ({second.status.label}: {second.message})")
     if second.status != Status.DETACHED:
         return replace(result, ill_conditioned=True, wall_time=wall,
                        message=result.message + f"; at rtol/10: {second.message}")

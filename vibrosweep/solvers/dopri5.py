@@ -141,11 +141,21 @@ class Workspace:
         return {name: self.hist[:n, c].copy() for c, (name, _, _) in enumerate(cols)}
 
 
-def run_kernel(ws: Workspace, options: SolverOptions, t_start_wall: float,
+def wall_deadline(options: SolverOptions, deadline: float | None) -> float:
+    """The ``time.perf_counter()`` value at which a run stops with ``wall_time_limit``: the
+    one given (a point's single deadline, shared by all its solves), or max_wall_seconds
+    from now."""
+    return time.perf_counter() + options.max_wall_seconds if deadline is None else deadline
+
+
+def run_kernel(ws: Workspace, options: SolverOptions, deadline: float,
                t_stop: float = math.inf) -> Status | None:
     """Call the kernel until the run ends (returns its status) or reaches ``t_stop``
-    (returns None; the workspace is then at exactly ``t_stop``)."""
+    (returns None; the workspace is then at exactly ``t_stop``). The wall clock is checked
+    against ``deadline`` (a ``time.perf_counter()`` value) before and between kernel calls."""
     ws.work[K.W_TSTOP] = t_stop
+    if time.perf_counter() > deadline:
+        return Status.WALL_TIME_LIMIT
     while True:
         budget = min(CHUNK_STEPS, options.max_steps - int(ws.iwork[K.I_STEPS]))
         if budget <= 0:
@@ -164,7 +174,7 @@ def run_kernel(ws: Workspace, options: SolverOptions, t_start_wall: float,
             ws.grow_ring()
         elif code == K.R_NEED_HIST:
             ws.grow_history()
-        if time.perf_counter() - t_start_wall > options.max_wall_seconds:
+        if time.perf_counter() > deadline:
             return Status.WALL_TIME_LIMIT
 
 
@@ -202,22 +212,30 @@ def result_from_workspace(ws: Workspace, status: Status, wall: float, method: st
 
 def solve_dopri5(params: DimensionlessParameters, protocol: Protocol, vibration: Vibration,
                  options: SolverOptions = SolverOptions(),
-                 history: HistoryOptions = HistoryOptions()) -> PointResult:
-    """Integrate one run period by period at full resolution (brute force)."""
+                 history: HistoryOptions = HistoryOptions(),
+                 deadline: float | None = None) -> PointResult:
+    """Integrate one run period by period at full resolution (brute force).
+
+    ``deadline`` (a ``time.perf_counter()`` value) replaces ``options.max_wall_seconds``
+    from now as the wall-clock limit: the front door passes one deadline for a whole point."""
     t0 = time.perf_counter()
+    deadline = wall_deadline(options, deadline)
     ws = Workspace(params, protocol, vibration, options, history)
-    status = run_kernel(ws, options, t0)
+    status = run_kernel(ws, options, deadline)
     return result_from_workspace(ws, status, time.perf_counter() - t0, "dopri5")
 
 
 def solve_rosenbrock(params: DimensionlessParameters, protocol: Protocol, vibration: Vibration,
                      options: SolverOptions = SolverOptions(),
-                     history: HistoryOptions = HistoryOptions()) -> PointResult:
+                     history: HistoryOptions = HistoryOptions(),
+                     deadline: float | None = None) -> PointResult:
     """Integrate one run with the kernel's linearly implicit Rosenbrock pair only (order 2).
 
     Slower than ``dopri5`` on this model at equal error; it is there as an independent check
-    of the explicit method and for stiffer parameter ranges."""
+    of the explicit method and for stiffer parameter ranges. ``deadline`` as in
+    :func:`solve_dopri5`."""
     t0 = time.perf_counter()
+    deadline = wall_deadline(options, deadline)
     ws = Workspace(params, protocol, vibration, options, history, implicit_only=True)
-    status = run_kernel(ws, options, t0)
+    status = run_kernel(ws, options, deadline)
     return result_from_workspace(ws, status, time.perf_counter() - t0, "rosenbrock")

@@ -51,7 +51,7 @@ import numpy as np
 from .. import kernel as K
 from ..parameters import DimensionlessParameters, Protocol, Vibration
 from ..status import Status
-from .dopri5 import Workspace, result_from_workspace, run_kernel, solve_dopri5
+from .dopri5 import Workspace, result_from_workspace, run_kernel, solve_dopri5, wall_deadline
 from .result import HistoryOptions, PointResult, SolverOptions
 
 #: Loosest inner tolerance of the period map (looser requested tolerances apply elsewhere).
@@ -171,26 +171,32 @@ class _Scale:
 
 def solve_envelope(params: DimensionlessParameters, protocol: Protocol, vibration: Vibration,
                    options: SolverOptions = SolverOptions(),
-                   history: HistoryOptions = HistoryOptions()) -> PointResult:
-    """Cycle-skipping solve of one run (see the module docstring)."""
+                   history: HistoryOptions = HistoryOptions(),
+                   deadline: float | None = None) -> PointResult:
+    """Cycle-skipping solve of one run (see the module docstring).
+
+    ``deadline`` (a ``time.perf_counter()`` value; default max_wall_seconds from now) is the
+    wall-clock limit of the whole run, the brute-force fallback included."""
+    deadline = wall_deadline(options, deadline)
     if vibration.amplitude == 0.0:
-        return replace(solve_dopri5(params, protocol, vibration, options, history),
+        return replace(solve_dopri5(params, protocol, vibration, options, history, deadline),
                        method="envelope(no vibration: dopri5)")
     wall0 = time.perf_counter()
-    run = _EnvelopeRun(params, protocol, vibration, options, history, wall0)
+    run = _EnvelopeRun(params, protocol, vibration, options, history, wall0, deadline)
     result = run.solve()
-    if result is None:  # the method gave up: brute force, and say so
-        res = solve_dopri5(params, protocol, vibration, options, history)
+    if result is None:  # the method gave up: brute force within the same deadline, and say so
+        res = solve_dopri5(params, protocol, vibration, options, history, deadline)
         return replace(res, method="envelope(fallback: dopri5)",
                        wall_time=time.perf_counter() - wall0)
     return result
 
 
 class _EnvelopeRun:
-    def __init__(self, params, protocol, vibration, options, history, wall0):
+    def __init__(self, params, protocol, vibration, options, history, wall0, deadline):
         self.params, self.protocol, self.vibration = params, protocol, vibration
         self.options, self.history = options, history
         self.wall0 = wall0
+        self.deadline = deadline
         self.ws = Workspace(params, protocol, vibration, options, history)
         self.phi = PeriodMap(self.ws, options)
         self.T = self.ws.period
@@ -219,7 +225,7 @@ class _EnvelopeRun:
         # the step budget covers the period-map evaluations too
         budget = replace(self.options,
                          max_steps=max(1, self.options.max_steps - int(self.phi.stats[K.P_STEPS])))
-        status = run_kernel(self.ws, budget, self.wall0, t_stop)
+        status = run_kernel(self.ws, budget, self.deadline, t_stop)
         self.resolved_time += self.ws.work[K.W_T] - t_from
         return status
 
@@ -246,7 +252,7 @@ class _EnvelopeRun:
 
     def over_budget(self):
         """WALL_TIME_LIMIT or STEP_LIMIT when a limit of the run is used up, else None."""
-        if time.perf_counter() - self.wall0 > self.options.max_wall_seconds:
+        if time.perf_counter() > self.deadline:
             return Status.WALL_TIME_LIMIT
         if self.phi.stats[K.P_STEPS] + self.ws.iwork[K.I_STEPS] >= self.options.max_steps:
             return Status.STEP_LIMIT

@@ -28,13 +28,17 @@ class SolverOptions:
     rtol, atol : float  [-]
         Relative and absolute local error tolerances on (x̃, x̃', ã).
     max_wall_seconds : float  [s]
-        Wall-clock limit of one run (status ``wall_time_limit`` past it).
+        Wall-clock limit of one point, all its solves together (the error estimate's second
+        solve and the cycle-skipping method's brute-force fallback included): status
+        ``wall_time_limit`` past it, or a missing error estimate when only the second solve
+        is cut.
     max_steps : int
         Accepted-step budget of one run (status ``step_limit`` past it).
     error_estimate : bool
         Solve a detached run a second time at rtol/10 and atol/10: the difference is the
-        pull-off error estimate, and a jump between the two (another detachment cycle, or a
-        difference beyond max(100 rtol, 1e-4)) flags the point ``ill_conditioned``.
+        pull-off error estimate, and a jump between the two (the second does not detach, or a
+        difference beyond max(100 rtol, 1e-4)) flags the point ``ill_conditioned``. When the
+        second solve runs out of wall time or steps, the estimate is missing (NaN, not flagged).
     """
 
     method: str = "auto"
@@ -104,8 +108,8 @@ class PointResult:
     reaction F̃_k, the window completed with the rest state (F̃_k = F̃_c0) where it reaches back
     before vibration onset (see :class:`vibrosweep.solvers.dopri5.Workspace`); it is finite
     when ``status`` is ``DETACHED`` and NaN otherwise. pull_off_error is the absolute
-    error estimate (NaN when no second solve was made); ill_conditioned says the pull-off
-    jumped between tolerances. periods_skipped counts the vibration periods the cycle-skipping
+    error estimate (NaN when no second solve was made or it ran out of its budget, which the
+    message then says); ill_conditioned says the pull-off jumped between tolerances. periods_skipped counts the vibration periods the cycle-skipping
     method did not integrate, dwell_skipped those of them in the dwell before unloading.
     """
 

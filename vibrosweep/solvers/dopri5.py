@@ -92,8 +92,8 @@ class Workspace:
         if vibrating:
             # rest node one period before onset (see the class docstring); the integrals are 0
             # at t0, so ∫_{t0−T̃}^{t0} F̃_k dt̃ = F̃_c0 T̃ puts the node at −F̃_c0 T̃
-            self.ring[0] = (t0 - self.period, -f0 * self.period, f0,
-                            -init.radius * self.period, init.radius)
+            period = float(self.period)  # Python floats: a period beyond ~1e300 overflows
+            self.ring[0] = (t0 - period, -f0 * period, f0, -init.radius * period, init.radius)
             self.ring[1] = (t0, 0.0, f0, 0.0, init.radius)
             self.iwork[K.I_RING_N] = 2
         else:
@@ -188,11 +188,21 @@ _MESSAGES = {
 }
 
 
+def _finite_or_nan(value) -> float:
+    return float(value) if math.isfinite(value) else math.nan
+
+
 def result_from_workspace(ws: Workspace, status: Status, wall: float, method: str) -> PointResult:
     w, iw = ws.work, ws.iwork
     t = float(w[K.W_T])
-    detached = status == Status.DETACHED
     message = _MESSAGES[status].format(t=t, state=np.array2string(ws.y[:3], precision=6))
+    if status == Status.DETACHED and not math.isfinite(w[K.W_MAXM]):
+        # only where the period is beyond double precision (f̃ below ~1e-300: the rest
+        # window's integral F̃_c0 T̃ overflows): a detachment without a pull-off is no result
+        status = Status.SOLVER_FAILURE
+        message = (f"detached at t = {t:.6g}, but the one-period average is not representable "
+                   f"(period {ws.period:.3g}): no pull-off")
+    detached = status == Status.DETACHED
     periods = (t - ws.t_start) / ws.period if ws.period > 0 else 0.0
     peak = float(w[K.W_MAXM]) if math.isfinite(w[K.W_MAXM]) else math.nan
     return PointResult(
@@ -200,8 +210,8 @@ def result_from_workspace(ws: Workspace, status: Status, wall: float, method: st
         pull_off=peak if detached else math.nan,
         t_pull_off=float(w[K.W_TMAXM]) if detached else math.nan,
         abar_at_pull_off=float(w[K.W_AMAXM]) if detached else math.nan,
-        abar_before_unload=float(w[K.W_ABAR_U]),
-        fbar_before_unload=float(w[K.W_FBAR_U]),
+        abar_before_unload=_finite_or_nan(w[K.W_ABAR_U]),
+        fbar_before_unload=_finite_or_nan(w[K.W_FBAR_U]),
         t_detach=float(w[K.W_TDET]) if status in (Status.DETACHED, Status.DETACHED_AT_ONSET)
         else math.nan,
         t_final=t, peak_mean_force=peak,

@@ -199,7 +199,7 @@ class _EnvelopeRun:
         self.deadline = deadline
         self.ws = Workspace(params, protocol, vibration, options, history)
         self.phi = PeriodMap(self.ws, options)
-        self.T = self.ws.period
+        self.T = float(self.ws.period)  # a Python float: n T may overflow to inf, silently
         self.t_on = protocol.vibration_on
         self.t_u = protocol.unloading_start
         self.t_end = self.ws.m[K.M_TEND]

@@ -56,21 +56,7 @@ def compiled_kernel():
     stress.warm_up()
 
 
-def known_bug(result: PointResult, protocol: Protocol, vibration: Vibration) -> bool:
-    """The signature of the bug pinned by
-    :func:`test_a_detachment_within_the_first_vibration_period_has_a_pull_off` (xfail): a run
-    that detaches less than one vibration period after onset has no complete one-period
-    moving average, and reports ``detached`` with a NaN pull-off. The property tests let it
-    through, so that they keep finding everything else; when the bug is fixed the xfail test
-    fails (strict) and this exception must go."""
-    return (result.status == Status.DETACHED and math.isnan(result.pull_off)
-            and vibration.amplitude > 0
-            and result.t_detach - protocol.vibration_on < vibration.period)
-
-
 def assert_contract(result, params, protocol, vibration, options, elapsed):
-    if known_bug(result, protocol, vibration):
-        return
     bad = stress.violations(result, protocol, options, elapsed, params)
     assert not bad, f"{bad}\nresult: {result}"
 
@@ -282,34 +268,66 @@ def test_when_the_explicit_step_collapses_mid_run_the_rosenbrock_fallback_carrie
     assert forced["pull_off"] == pytest.approx(reference.pull_off, rel=1e-4)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: a run that detaches within the first vibration "
-                   "period after onset reports status detached with a NaN pull-off "
-                   "(kernel._record_moving_average never completes a one-period window)")
+@pytest.mark.parametrize("method", ["auto", "dopri5", "envelope"])
 @pytest.mark.parametrize("frequency", [0.1, 0.3])
-def test_a_detachment_within_the_first_vibration_period_has_a_pull_off(frequency):
+def test_a_detachment_within_the_first_vibration_period_has_a_pull_off(frequency, method):
     """Inside the issue's ranges: k̃ = 1, r̃ = -3 detach ~15 time units after onset, shorter
-    than the period 2π/f̃ = 63 (f̃ = 0.1) or 21 (f̃ = 0.3)."""
+    than the period 2π/f̃ = 63 (f̃ = 0.1) or 21 (f̃ = 0.3). The window of the moving average
+    then reaches back into the rest before onset (its value is checked against an independent
+    one in tests/unit/test_kernel.py)."""
     params = DimensionlessParameters(**{**STUDY, "k": 1.0, "rate": -3.0})
     protocol = Protocol(0.0, 0.5)
     vibration = Vibration(0.5, frequency)
-    result = solve(params, protocol, vibration, SolverOptions(max_wall_seconds=MAX_WALL))
+    options = SolverOptions(method=method, max_wall_seconds=MAX_WALL)
+    start = time.perf_counter()
+    result = solve(params, protocol, vibration, options)
+    assert_contract(result, params, protocol, vibration, options, time.perf_counter() - start)
     assert result.status == Status.DETACHED
     assert result.t_detach < vibration.period  # the scene is what it claims
     assert math.isfinite(result.pull_off), result
+    assert math.isfinite(result.pull_off_error) and not result.ill_conditioned
 
 
-@pytest.mark.xfail(strict=True, reason="bug: kernel.advance measures VANISH_TIME (and "
-                   "H_MIN_EXPLICIT) in vibration periods; with a period far longer than the run "
-                   "(f̃ = 1e-8) any shrinking contact counts as vanishing: detached at t = 119 "
-                   "instead of 219, with status detached")
-def test_a_vibration_much_slower_than_the_run_leaves_the_detachment_as_without_vibration():
+#: Vibrations far slower than the run (periods 6e4 to 6e12 time units; the run lasts ~220).
+#: X̃_b sin(f̃ t) stays below 2e-2 X̃_b over the run, so at X̃_b = 1e-9 the trajectory is the one
+#: without vibration to ~1e-9: the detachment time must agree to far better than 1e-3.
+CRAWLING = (1e-4, 1e-8, 1e-12)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("frequency", CRAWLING)
+def test_a_vibration_much_slower_than_the_run_leaves_the_detachment_as_without_vibration(
+        frequency, method):
+    """The kernel's vanish time and minimum steps are measured in τ = min(T̃, 1), not in
+    periods: measured in periods, f̃ = 1e-8 detached at t = 119 instead of 219 and f̃ = 1e-12
+    ended in solver_failure."""
     params = DimensionlessParameters(**STUDY)
-    still = solve(params, Protocol(0.0, 2.0), Vibration(0.0, 1.0),
-                  SolverOptions(error_estimate=False))
-    crawling = solve(params, Protocol(0.0, 2.0), Vibration(1e-9, 1e-8),
-                     SolverOptions(error_estimate=False))
-    assert still.status == Status.DETACHED
-    assert crawling.t_detach == pytest.approx(still.t_detach, rel=1e-3)
+    options = SolverOptions(method=method, error_estimate=False, max_wall_seconds=20.0)
+    still = solve(params, Protocol(0.0, 2.0), Vibration(0.0, 1.0), options)
+    crawling = solve(params, Protocol(0.0, 2.0), Vibration(1e-9, frequency), options)
+    assert still.status == crawling.status == Status.DETACHED, crawling.message
+    # measured: within 2e-13 (dopri5); the 1e-9 vibration and the tolerance allow far less
+    # than this 1e-8 (the vanish rule alone moves detachment by ~1e-6 time units in 220)
+    assert crawling.t_detach == pytest.approx(still.t_detach, rel=1e-8)
+    assert crawling.n_fallbacks == still.n_fallbacks
+
+
+@pytest.mark.parametrize("preload,frequency", [(-6.547, 5e-324), (-50.0, 1e-307)])
+def test_a_period_beyond_double_precision_is_a_failure_not_a_nan_pull_off(preload, frequency):
+    """f̃ = 5e-324 has the period inf, f̃ = 1e-307 overflows the rest window's integral
+    F̃_c0 T̃: the run still detaches, but no one-period average exists in double precision.
+    Found while fixing the slow-vibration bug (before: detached with a NaN pull-off and an
+    infinite abar_before_unload)."""
+    params = DimensionlessParameters(**{**STUDY, "preload": preload})
+    protocol, vibration = Protocol(0.0, 2.0), Vibration(1.0, frequency)
+    for method in ("auto", "envelope"):
+        options = SolverOptions(method=method, max_wall_seconds=MAX_WALL)
+        start = time.perf_counter()
+        result = solve(params, protocol, vibration, options)
+        assert_contract(result, params, protocol, vibration, options,
+                        time.perf_counter() - start)
+        assert result.status == Status.SOLVER_FAILURE
+        assert "one-period average is not representable" in result.message
 
 
 #: Scenes where the cycle-skipping method ("auto" picks it) ended 0.3-9 % from brute force while

@@ -42,7 +42,19 @@ def model_array(params: DimensionlessParameters, protocol: Protocol, vibration: 
 
 
 class Workspace:
-    """The kernel's in-place state for one run: state vector, stages, counters, buffers."""
+    """The kernel's in-place state for one run: state vector, stages, counters, buffers.
+
+    The one-period moving average M(t̃) = (1/T̃) ∫_{t̃−T̃}^{t̃} F̃_k dt̃ (and that of ã) is defined
+    at every t̃ ≥ t̃_on, also within the first period of vibration: before vibration onset the
+    sphere sits at rest at the preload (MODEL.md §3: the run starts from the fully relaxed
+    state, an exact equilibrium; the protocol holds it there during the relaxation wait), so
+    a window that reaches back before t̃_on is completed with that constant rest state,
+    F̃_k = F̃_c0 and ã = ã0. This is what a load cell read through a one-period moving average
+    shows. It is seeded as a ring node at t̃_on − T̃ with the quadratures' values −F̃_c0 T̃ and
+    −ã0 T̃: between two nodes with equal slopes the kernel's cubic Hermite interpolant is exactly
+    the constant rest state's linear integral. (After a jump of the cycle-skipping method
+    there is no such rest state: :meth:`jump` restarts the window empty.)
+    """
 
     def __init__(self, params, protocol, vibration, options: SolverOptions,
                  history: HistoryOptions, implicit_only: bool = False):
@@ -66,7 +78,8 @@ class Workspace:
         self.work[K.W_H] = self.period / 100.0 if vibrating else 1e-2
         self.work[K.W_MAXM] = -math.inf
         self.work[K.W_TSTOP] = math.inf
-        self.work[K.W_WSTART] = t0
+        # the moving-average window may reach back to t0 − T̃: the rest before onset
+        self.work[K.W_WSTART] = t0 - self.period
         self.work[K.W_BLOCK_T] = t0
         self.work[K.W_BLOCK_IF] = 0.0
         self.work[K.W_BLOCK_IA] = 0.0
@@ -76,8 +89,16 @@ class Workspace:
         self.iwork = np.zeros(K.IWORK_SIZE, dtype=np.int64)
         self.iwork[K.I_RAW_STRIDE] = history.raw_stride
         self.ring = np.empty((1024, 5))
-        self.ring[0] = (t0, 0.0, f0, 0.0, init.radius)
-        self.iwork[K.I_RING_N] = 1
+        if vibrating:
+            # rest node one period before onset (see the class docstring); the integrals are 0
+            # at t0, so ∫_{t0−T̃}^{t0} F̃_k dt̃ = F̃_c0 T̃ puts the node at −F̃_c0 T̃
+            period = float(self.period)  # Python floats: a period beyond ~1e300 overflows
+            self.ring[0] = (t0 - period, -f0 * period, f0, -init.radius * period, init.radius)
+            self.ring[1] = (t0, 0.0, f0, 0.0, init.radius)
+            self.iwork[K.I_RING_N] = 2
+        else:
+            self.ring[0] = (t0, 0.0, f0, 0.0, init.radius)
+            self.iwork[K.I_RING_N] = 1
         self.history_mode = history.histories
         if history.histories == "raw":
             self.hist = np.empty((history.raw_max_samples + 1, K.HIST_RAW_COLS))
@@ -120,11 +141,21 @@ class Workspace:
         return {name: self.hist[:n, c].copy() for c, (name, _, _) in enumerate(cols)}
 
 
-def run_kernel(ws: Workspace, options: SolverOptions, t_start_wall: float,
+def wall_deadline(options: SolverOptions, deadline: float | None) -> float:
+    """The ``time.perf_counter()`` value at which a run stops with ``wall_time_limit``: the
+    one given (a point's single deadline, shared by all its solves), or max_wall_seconds
+    from now."""
+    return time.perf_counter() + options.max_wall_seconds if deadline is None else deadline
+
+
+def run_kernel(ws: Workspace, options: SolverOptions, deadline: float,
                t_stop: float = math.inf) -> Status | None:
     """Call the kernel until the run ends (returns its status) or reaches ``t_stop``
-    (returns None; the workspace is then at exactly ``t_stop``)."""
+    (returns None; the workspace is then at exactly ``t_stop``). The wall clock is checked
+    against ``deadline`` (a ``time.perf_counter()`` value) before and between kernel calls."""
     ws.work[K.W_TSTOP] = t_stop
+    if time.perf_counter() > deadline:
+        return Status.WALL_TIME_LIMIT
     while True:
         budget = min(CHUNK_STEPS, options.max_steps - int(ws.iwork[K.I_STEPS]))
         if budget <= 0:
@@ -143,7 +174,7 @@ def run_kernel(ws: Workspace, options: SolverOptions, t_start_wall: float,
             ws.grow_ring()
         elif code == K.R_NEED_HIST:
             ws.grow_history()
-        if time.perf_counter() - t_start_wall > options.max_wall_seconds:
+        if time.perf_counter() > deadline:
             return Status.WALL_TIME_LIMIT
 
 
@@ -157,11 +188,21 @@ _MESSAGES = {
 }
 
 
+def _finite_or_nan(value) -> float:
+    return float(value) if math.isfinite(value) else math.nan
+
+
 def result_from_workspace(ws: Workspace, status: Status, wall: float, method: str) -> PointResult:
     w, iw = ws.work, ws.iwork
     t = float(w[K.W_T])
-    detached = status == Status.DETACHED
     message = _MESSAGES[status].format(t=t, state=np.array2string(ws.y[:3], precision=6))
+    if status == Status.DETACHED and not math.isfinite(w[K.W_MAXM]):
+        # only where the period is beyond double precision (f̃ below ~1e-300: the rest
+        # window's integral F̃_c0 T̃ overflows): a detachment without a pull-off is no result
+        status = Status.SOLVER_FAILURE
+        message = (f"detached at t = {t:.6g}, but the one-period average is not representable "
+                   f"(period {ws.period:.3g}): no pull-off")
+    detached = status == Status.DETACHED
     periods = (t - ws.t_start) / ws.period if ws.period > 0 else 0.0
     peak = float(w[K.W_MAXM]) if math.isfinite(w[K.W_MAXM]) else math.nan
     return PointResult(
@@ -169,8 +210,8 @@ def result_from_workspace(ws: Workspace, status: Status, wall: float, method: st
         pull_off=peak if detached else math.nan,
         t_pull_off=float(w[K.W_TMAXM]) if detached else math.nan,
         abar_at_pull_off=float(w[K.W_AMAXM]) if detached else math.nan,
-        abar_before_unload=float(w[K.W_ABAR_U]),
-        fbar_before_unload=float(w[K.W_FBAR_U]),
+        abar_before_unload=_finite_or_nan(w[K.W_ABAR_U]),
+        fbar_before_unload=_finite_or_nan(w[K.W_FBAR_U]),
         t_detach=float(w[K.W_TDET]) if status in (Status.DETACHED, Status.DETACHED_AT_ONSET)
         else math.nan,
         t_final=t, peak_mean_force=peak,
@@ -181,22 +222,30 @@ def result_from_workspace(ws: Workspace, status: Status, wall: float, method: st
 
 def solve_dopri5(params: DimensionlessParameters, protocol: Protocol, vibration: Vibration,
                  options: SolverOptions = SolverOptions(),
-                 history: HistoryOptions = HistoryOptions()) -> PointResult:
-    """Integrate one run period by period at full resolution (brute force)."""
+                 history: HistoryOptions = HistoryOptions(),
+                 deadline: float | None = None) -> PointResult:
+    """Integrate one run period by period at full resolution (brute force).
+
+    ``deadline`` (a ``time.perf_counter()`` value) replaces ``options.max_wall_seconds``
+    from now as the wall-clock limit: the front door passes one deadline for a whole point."""
     t0 = time.perf_counter()
+    deadline = wall_deadline(options, deadline)
     ws = Workspace(params, protocol, vibration, options, history)
-    status = run_kernel(ws, options, t0)
+    status = run_kernel(ws, options, deadline)
     return result_from_workspace(ws, status, time.perf_counter() - t0, "dopri5")
 
 
 def solve_rosenbrock(params: DimensionlessParameters, protocol: Protocol, vibration: Vibration,
                      options: SolverOptions = SolverOptions(),
-                     history: HistoryOptions = HistoryOptions()) -> PointResult:
+                     history: HistoryOptions = HistoryOptions(),
+                     deadline: float | None = None) -> PointResult:
     """Integrate one run with the kernel's linearly implicit Rosenbrock pair only (order 2).
 
     Slower than ``dopri5`` on this model at equal error; it is there as an independent check
-    of the explicit method and for stiffer parameter ranges."""
+    of the explicit method and for stiffer parameter ranges. ``deadline`` as in
+    :func:`solve_dopri5`."""
     t0 = time.perf_counter()
+    deadline = wall_deadline(options, deadline)
     ws = Workspace(params, protocol, vibration, options, history, implicit_only=True)
-    status = run_kernel(ws, options, t0)
+    status = run_kernel(ws, options, deadline)
     return result_from_workspace(ws, status, time.perf_counter() - t0, "rosenbrock")

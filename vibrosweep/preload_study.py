@@ -126,6 +126,7 @@ def steady_oscillation(params: DimensionlessParameters, vibration: Vibration,
     if not (isinstance(max_periods, int) and max_periods > N_START):
         raise ValueError(f"max_periods = {max_periods!r}: must be an integer > {N_START}")
     wall0 = time.perf_counter()
+    deadline = wall0 + options.max_wall_seconds
     period = vibration.period
     # no unloading within the run: it starts after the last period the study may integrate
     protocol = Protocol(vibration_on=0.0, unloading_start=(max_periods + 2) * period,
@@ -148,7 +149,7 @@ def steady_oscillation(params: DimensionlessParameters, vibration: Vibration,
     rho = math.nan
     while True:
         n_next = min(n + chunk, max_periods)
-        status = run_kernel(ws, options, wall0, n_next * period)
+        status = run_kernel(ws, options, deadline, n_next * period)
         if status is not None:
             return ended(status, _STATUS_NOTE.get(status, status.label))
         n = n_next
@@ -159,11 +160,11 @@ def steady_oscillation(params: DimensionlessParameters, vibration: Vibration,
             return ended(Status.TIME_LIMIT,
                          f"no periodic state within {max_periods} periods"
                          + (f" (multiplier {rho:.4g})" if math.isfinite(rho) else ""))
-        if time.perf_counter() - wall0 > options.max_wall_seconds:
+        if time.perf_counter() > deadline:
             return ended(Status.WALL_TIME_LIMIT, "solver.max_wall_seconds reached")
         chunk = 2 * chunk if captured else chunk
     n_resolved = ws.work[K.W_T] / period
-    sampled = _sample_period(ws, options, wall0, z, n, period, vibration)
+    sampled = _sample_period(ws, options, deadline, z, n, period, vibration)
     if isinstance(sampled, Status):
         return ended(sampled, _STATUS_NOTE.get(sampled, sampled.label))
     steps, nrhs = work()
@@ -212,7 +213,7 @@ def _fixed_point(phi: PeriodMap, y_start, n: int, options, vibration):
     return z, rho, True
 
 
-def _sample_period(ws: Workspace, options, wall0, z, n: int, period: float,
+def _sample_period(ws: Workspace, options, deadline: float, z, n: int, period: float,
                    vibration: Vibration):
     """Integrate one period from the orbit's state Z at period n, sampling it."""
     t0 = n * period
@@ -222,7 +223,7 @@ def _sample_period(ws: Workspace, options, wall0, z, n: int, period: float,
     radius = np.empty(SAMPLES)
     indentation = np.empty(SAMPLES)
     for s, t in enumerate(times):
-        status = run_kernel(ws, options, wall0, t)
+        status = run_kernel(ws, options, deadline, t)
         if status is not None:
             return status
         xb = vibration.amplitude * math.sin(vibration.frequency * (t - m[K.M_TON]))

@@ -13,16 +13,25 @@ Layout (netCDF-4 compatible, written with h5py only, so that
                                   dimension scale ``sample``
     global attributes             the caller's ``attrs`` plus ``fingerprint``
 
+One writer: :meth:`ResultStore.open` takes an exclusive lock on a sidecar ``.<name>.lock``
+(:mod:`vibrosweep.locking`) before it creates or opens the file and holds it until
+:meth:`ResultStore.close`; a second run on the same file gets OutputBusy.
+
 Crash safety: every dataset is allocated and filled when the file is created (so writing a
-point's scalars changes no HDF5 metadata), the file is created under a temporary name and
-renamed into place, and :meth:`ResultStore.write_point` writes and flushes everything of a
-point before it writes and flushes its ``status``. A process killed at any moment leaves a
+point's scalars changes no HDF5 metadata), the file is laid out in memory, written under a
+temporary name and linked into place (a new file never replaces one that appeared
+meanwhile), the space a point's history needs is reserved before HDF5 writes it (a full disk
+refuses the point with StoreFull and leaves the file as it was), and
+:meth:`ResultStore.write_point` writes and flushes everything of a point before it writes and
+flushes its ``status``. A process killed at any moment leaves a
 file that reopens with every point marked done complete (tested with SIGKILL). Without
 HDF5's SWMR mode this is not guaranteed for a power cut, nor for a kill in the middle of
 flushing a new history group (that could damage the ``histories`` group, not the results).
 """
 from __future__ import annotations
 
+import errno
+import io
 import json
 import math
 import os
@@ -32,6 +41,8 @@ from typing import Mapping, Sequence
 
 import h5py
 import numpy as np
+
+from .locking import OutputBusy, OutputLock, lock_output
 
 _DTYPES = {"f8", "i8", "i4", "i1"}
 #: Attributes that must have the variable's own dtype (CF conventions).
@@ -74,6 +85,30 @@ class StoreMismatch(StoreError):
 
 class StoreCorrupt(StoreError):
     """The file exists but cannot be opened as a vibrosweep result file."""
+
+
+class StoreIOError(OSError):
+    """An OSError whose text is one line for a person: the file, what failed and why.
+
+    ``errno`` is kept (``errno.ENOSPC`` for a full disk) so that callers can tell causes apart.
+    """
+
+    def __init__(self, code: int | None, message: str):
+        super().__init__(code, message)
+
+    def __str__(self) -> str:
+        return self.strerror
+
+
+class StoreFull(StoreIOError):
+    """A point could not be written: no space (or quota) for it. Nothing of it was written,
+    so the file is as it was after the previous point and can be closed and resumed."""
+
+
+#: errno values of posix_fallocate meaning "no room": the point is refused before HDF5 writes.
+_NO_ROOM = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG}
+#: errno values of a file system without fallocate: fall back to statvfs.
+_NO_FALLOCATE = {errno.EOPNOTSUPP, errno.ENOTSUP, errno.EINVAL, errno.ENOSYS}
 
 
 def _encode_attr(key: str, value, dtype=None):
@@ -147,6 +182,9 @@ class ResultStore:
         self.axes = tuple(axes)
         self.variables = {v.name: v for v in variables}
         self.shape = tuple(len(a.values) for a in self.axes)
+        self._lock: OutputLock | None = None  # set by open(); released by close()
+        self._reserve_fd: int | None = None  # a second descriptor, only to reserve space
+        self._damaged = False
 
     # ---------------------------------------------------------------- opening
     @classmethod
@@ -172,8 +210,12 @@ class ResultStore:
         extra_coords : sequence of (name, dim_name, values, units, long_name)
             1-D coordinates along one axis, e.g. the physical amplitude in µm.
 
+        The output's lock (:mod:`vibrosweep.locking`) is taken first and held until
+        :meth:`close`: one run at a time writes a file.
+
         Raises StoreMismatch (other fingerprint or layout), StoreCorrupt (not a readable
-        vibrosweep file), OSError (missing folder, unwritable, locked by another process).
+        vibrosweep file), OutputBusy (another run writes it), StoreIOError (no space to
+        create it), OSError (missing folder, unwritable, locked by another process).
         """
         path = Path(path)
         axes = [Axis(a.name, np.asarray(a.values, dtype=np.float64), a.units, a.long_name,
@@ -181,6 +223,19 @@ class ResultStore:
         extra = [(n, d, np.asarray(v), u, ln) for n, d, v, u, ln in extra_coords]
         _validate_spec(axes, variables, extra)
         _check_writable_folder(path)
+        lock = lock_output(path)  # before anything is created or opened; held until close()
+        try:
+            store = cls._open_locked(path, axes, variables, fingerprint, attrs, overwrite, extra)
+        except BaseException:
+            lock.release()
+            raise
+        store._lock = lock
+        return store
+
+    @classmethod
+    def _open_locked(cls, path, axes, variables, fingerprint, attrs, overwrite,
+                     extra) -> "ResultStore":
+        """:meth:`open` once this process holds the output's lock."""
         if path.exists() and not overwrite:
             file = _open_existing(path)
             try:
@@ -190,21 +245,25 @@ class ResultStore:
                 raise
             except Exception as exc:  # damaged metadata or data: h5py's own errors
                 file.close()
-                raise StoreCorrupt(f"{path}: is damaged ({type(exc).__name__}: {exc}); move it "
-                                   "away or overwrite it") from None
+                raise StoreCorrupt(f"{path}: is damaged ({type(exc).__name__}: "
+                                   f"{_one_line(exc)}); move it away or overwrite it") from None
             except BaseException:
                 file.close()
                 raise
             return cls(path, file, axes, variables)
         all_attrs = {"Conventions": "CF-1.8", **attrs, "fingerprint": fingerprint}
+        image = _layout_image(axes, variables, extra, all_attrs)
         tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
         try:
-            with _open_h5(tmp, "w") as new:
-                _create_layout(new, axes, variables, extra, all_attrs)
-            os.replace(tmp, path)
+            _write_new(tmp, image)
+            _publish(tmp, path, overwrite)
         except OSError as exc:
             tmp.unlink(missing_ok=True)
-            raise OSError(f"{path}: cannot create the result file: {exc}") from None
+            if isinstance(exc, OutputBusy):
+                raise
+            raise StoreIOError(exc.errno, f"{path}: cannot create the result file "
+                               f"({len(image) // 1024 + 1} kB): "
+                               f"{_one_line(exc.strerror or exc)}") from None
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
@@ -237,10 +296,22 @@ class ResultStore:
         if "status" not in values:
             raise ValueError("values must contain 'status' (the point would stay pending)")
         scalars = {name: _to_scalar(var, values.get(name)) for name, var in self.variables.items()}
+        group = f"{HISTORIES}/a{i:03d}_f{j:03d}"
+        if history:
+            self._reserve(_history_bytes(history))
+        try:
+            self._write_point(file, i, j, group, scalars, history, history_attrs)
+        except (OSError, RuntimeError):
+            # HDF5 failed half-way through its own writes: its in-memory state may no longer
+            # match the file, and closing or freeing its objects has been seen to crash the
+            # process (SIGSEGV). Every point flushed before this one is safe on disk.
+            self._damaged = True
+            raise
+
+    def _write_point(self, file, i, j, group, scalars, history, history_attrs) -> None:
         if file["status"][i, j] != 0:  # a rewrite: the point is not done while it changes
             file["status"][i, j] = 0
             file.flush()
-        group = f"{HISTORIES}/a{i:03d}_f{j:03d}"
         if history:
             self._write_history(file, i, j, history, history_attrs or {})
         elif group in file:
@@ -307,11 +378,63 @@ class ResultStore:
         return {k: _decode_attr(v) for k, v in self._require_open().attrs.items()}
 
     # ---------------------------------------------------------------- closing
+    @property
+    def damaged(self) -> bool:
+        """True once an HDF5 write failed inside :meth:`write_point` (not a refused point:
+        see :class:`StoreFull`). Then :meth:`close` does not touch HDF5 and the process
+        should end with ``os._exit`` so that h5py's objects are never freed: freeing them has
+        crashed the interpreter. Points flushed before the failure are in the file."""
+        return self._damaged
+
     def close(self) -> None:
-        """Flush and close the file; closing twice is fine."""
-        if self._file is not None:
-            self._file.close()
+        """Flush and close the file and release its lock; closing twice is fine."""
+        try:
+            if self._file is not None and not self._damaged:
+                self._file.close()
             self._file = None
+        finally:
+            if self._reserve_fd is not None:
+                os.close(self._reserve_fd)
+                self._reserve_fd = None
+            if self._lock is not None:
+                self._lock.release()
+                self._lock = None
+
+    def _reserve(self, need: int) -> None:
+        """Make sure ``need`` more bytes fit in the file, or raise :class:`StoreFull` before
+        HDF5 writes anything.
+
+        Why: HDF5 does not fail cleanly on a full disk. It reports the failed write only
+        when the new objects are freed (as ignored exceptions), and the next flush has
+        crashed the process with SIGSEGV. So the space a point will take is reserved first
+        with ``posix_fallocate`` just past HDF5's end of file (where it allocates next):
+        blocks that are allocated cannot run out, quotas included. The reserved bytes that
+        the point does not use stay at the end of the file (at most one point's worth, which
+        the next run on the file truncates). Where the file system has no fallocate, the
+        free space of ``statvfs`` is compared instead (best effort: another process can still
+        fill the disk in between).
+        """
+        file = self._require_open()
+        end = file.id.get_filesize()  # HDF5's end of allocation, not our reservation
+        start = max(0, end - 16 * 1024)  # holes HDF5 may have left just below it
+        try:
+            if self._reserve_fd is None:
+                self._reserve_fd = os.open(self.path, os.O_WRONLY | os.O_CLOEXEC)
+            os.posix_fallocate(self._reserve_fd, start, end + need - start)
+            return
+        except AttributeError:  # no posix_fallocate on this platform
+            pass
+        except OSError as exc:
+            if exc.errno in _NO_ROOM:
+                raise StoreFull(exc.errno, exc.strerror) from None
+            if exc.errno not in _NO_FALLOCATE:
+                raise
+        try:
+            stat = os.statvfs(self.path)
+        except (OSError, AttributeError):
+            return
+        if stat.f_bavail * stat.f_frsize < need:
+            raise StoreFull(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
     def __enter__(self) -> "ResultStore":
         return self
@@ -403,6 +526,88 @@ def _create_layout(file: h5py.File, axes, variables, extra, attrs) -> None:
             dset.attrs["coordinates"] = " ".join(e[0] for e in extra)
 
 
+def _history_bytes(history: Mapping[str, np.ndarray]) -> int:
+    """An upper bound of what one history adds to the file [bytes].
+
+    Measured (HDF5 2.0, h5py 3.16): the data plus the ``sample`` index, plus 0.2-1.7 kB of
+    metadata per dataset; the first history of a file adds 11.6 kB (heap and B-tree of the
+    group). So: data + 2 kB per dataset + 16 kB.
+    """
+    arrays = [np.asarray(a) for a in history.values()]
+    n = max((a.size for a in arrays), default=0)
+    return sum(a.nbytes for a in arrays) + 8 * n + 2048 * (len(arrays) + 1) + 16 * 1024
+
+
+def _layout_image(axes, variables, extra, attrs) -> bytes:
+    """The bytes of a new result file, laid out in memory (HDF5's core driver).
+
+    Why not lay it out on disk: when the disk fills up while HDF5 creates the file, h5py
+    has crashed with SIGSEGV and left the half-made temporary file behind. In memory
+    nothing can fail for lack of space, and the finished image is written with plain
+    ``os.write``, whose errors are ordinary ones. Costs one copy of the empty file in memory
+    (8 bytes per grid point and variable).
+    """
+    buffer = io.BytesIO()
+    with h5py.File(buffer, "w") as new:
+        _create_layout(new, axes, variables, extra, attrs)
+    return buffer.getvalue()
+
+
+def _write_new(tmp: Path, image: bytes) -> None:
+    """Write ``image`` to the new file ``tmp``; OSError (e.g. ENOSPC) leaves ``tmp`` for the
+    caller to delete."""
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o644)
+    try:
+        try:  # reserve first: a full disk fails here, before any byte is written
+            os.posix_fallocate(fd, 0, len(image))
+        except (AttributeError, OSError) as exc:
+            if not (isinstance(exc, AttributeError) or exc.errno in _NO_FALLOCATE):
+                raise
+        view = memoryview(image)
+        while view:
+            view = view[os.write(fd, view):]
+    finally:
+        os.close(fd)
+
+
+#: errno values of os.link on a file system without hard links.
+_NO_LINK = {errno.EPERM, errno.EOPNOTSUPP, errno.ENOTSUP, errno.ENOSYS, errno.EMLINK,
+            errno.EXDEV}
+
+
+def _publish(tmp: Path, path: Path, overwrite: bool) -> None:
+    """Give the finished temporary file ``tmp`` its name ``path``.
+
+    A new file is published with ``os.link``, which fails rather than replace a file that
+    appeared meanwhile (a second line of defence behind the run's lock, e.g. where the file
+    system has no flock). Where hard links are not supported the existence check and
+    ``os.replace`` leave a tiny window. With ``overwrite`` the old file is replaced.
+    """
+    if not overwrite:
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            raise OutputBusy(errno.EEXIST, f"{path}: was created by another process while "
+                             "this run laid it out; run the same command again to resume it"
+                             ) from None
+        except OSError as exc:
+            if exc.errno not in _NO_LINK:
+                raise
+            if path.exists():
+                raise OutputBusy(errno.EEXIST, f"{path}: was created by another process "
+                                 "while this run laid it out; run the same command again to "
+                                 "resume it") from None
+        else:
+            tmp.unlink()
+            return
+    os.replace(tmp, path)
+
+
+def _one_line(text) -> str:
+    """HDF5's error texts contain newlines; a message for a person is one line."""
+    return " ".join(str(text).split())
+
+
 def _open_existing(path: Path) -> h5py.File:
     """Open an existing file for appending; StoreCorrupt if it is not HDF5."""
     if not os.access(path, os.R_OK | os.W_OK):
@@ -413,11 +618,13 @@ def _open_existing(path: Path) -> h5py.File:
         return _open_h5(path, "r+")
     except OSError as exc:
         if "unable to lock file" in str(exc).lower():
-            raise OSError(f"{path}: is open in another process (HDF5 file lock): {exc}") from None
-        raise StoreCorrupt(f"{path}: cannot be opened as HDF5 ({exc}); move it away or "
+            raise OSError(f"{path}: is open in another process (HDF5 file lock): "
+                          f"{_one_line(exc)}") from None
+        raise StoreCorrupt(f"{path}: cannot be opened as HDF5 ({_one_line(exc)}); move it away or "
                            "overwrite it") from None
     except Exception as exc:  # h5py raises RuntimeError/KeyError on damaged metadata
-        raise StoreCorrupt(f"{path}: is damaged ({type(exc).__name__}: {exc}); move it away "
+        raise StoreCorrupt(f"{path}: is damaged ({type(exc).__name__}: {_one_line(exc)}); "
+                           "move it away "
                            "or overwrite it") from None
 
 
@@ -479,6 +686,6 @@ def read_summary(path) -> dict:
             status = file["status"][()]
             ill = file["ill_conditioned"][()] if "ill_conditioned" in file else None
     except OSError as exc:
-        raise StoreCorrupt(f"{path}: cannot be read ({exc})") from None
+        raise StoreCorrupt(f"{path}: cannot be read ({_one_line(exc)})") from None
     return {"attrs": attrs, "axes": axes, "physical_axes": extra, "status": status,
             "ill_conditioned": ill}

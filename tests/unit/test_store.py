@@ -333,3 +333,43 @@ def test_file_open_in_another_process_is_oserror_not_corrupt(tmp_path):
         child.kill()
         child.wait()
         child.stdout.close()
+
+
+# ------------------------------------------------------------------------- one writer, publish
+def test_a_store_holds_the_output_lock_until_closed(tmp_path):
+    from vibrosweep.locking import OutputBusy, lock_path
+
+    path = tmp_path / "r.h5"
+    store = open_store(path)
+    assert lock_path(path).exists()
+    with pytest.raises(OutputBusy, match="another vibrosweep run"):
+        open_store(path)  # resuming it
+    with pytest.raises(OutputBusy):
+        open_store(path, overwrite=True)  # or replacing it
+    store.close()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.h5"]  # no sidecar, no .tmp
+    open_store(path).close()
+
+
+@pytest.mark.parametrize("hard_links", [True, False], ids=["link", "no hard links"])
+def test_a_new_file_never_replaces_one_that_appeared_meanwhile(tmp_path, monkeypatch,
+                                                               hard_links):
+    from vibrosweep import store as store_module
+    from vibrosweep.locking import OutputBusy
+
+    if not hard_links:
+        def no_link(src, dst):
+            raise OSError(1, "Operation not permitted")  # EPERM, as on vfat
+        monkeypatch.setattr(store_module.os, "link", no_link)
+    path, tmp = tmp_path / "r.h5", tmp_path / ".r.h5.tmp1"
+    path.write_bytes(b"the other's")
+    tmp.write_bytes(b"ours")
+    with pytest.raises(OutputBusy, match="was created by another process"):
+        store_module._publish(tmp, path, overwrite=False)
+    assert path.read_bytes() == b"the other's"
+    store_module._publish(tmp, path, overwrite=True)  # --overwrite replaces it
+    assert path.read_bytes() == b"ours" and not tmp.exists()
+    tmp.write_bytes(b"new")
+    (tmp_path / "s.h5").unlink(missing_ok=True)
+    store_module._publish(tmp, tmp_path / "s.h5", overwrite=False)
+    assert (tmp_path / "s.h5").read_bytes() == b"new" and not tmp.exists()

@@ -3,20 +3,24 @@
 Exit codes: 0 done; 1 the run failed: with ``--fail-on failed`` (the default) some point ended
 in a numerical failure (``solver_failure``, ``wall_time_limit`` or ``step_limit``), with
 ``--fail-on ill_conditioned`` also when some point is ill-conditioned, never with
-``--fail-on never``; 2 bad usage, config or backend; 130 interrupted (every point finished so
-far is in the output file).
+``--fail-on never``, and also when writing the output failed mid-run (a full disk: every point
+finished before is kept); 2 bad usage, config or backend, an output file that cannot be
+created or is being written by another run; 130 interrupted (every point finished so far is
+in the output file).
 """
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections import Counter
 from contextlib import ExitStack
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import click
 import numpy as np
+from click.core import ParameterSource
 from joblib.externals.loky.process_executor import TerminatedWorkerError
 
 from . import __version__
@@ -26,7 +30,7 @@ from .solvers import HISTORY_COLUMNS
 from .status import STATUS_MEANING, Status
 from .store import Axis, ResultStore, StoreError, Variable, read_summary
 from .sweep import (BACKENDS, BackendError, ExecutionOptions, execution_backend, iter_results,
-                    plan_sweep)
+                    plan_sweep, stop_workers, usable_cpus)
 
 #: Statuses that make ``run`` exit with 1: the numbers are missing for a numerical reason.
 FAILED = (Status.SOLVER_FAILURE, Status.WALL_TIME_LIMIT, Status.STEP_LIMIT)
@@ -142,6 +146,7 @@ def run(config, output, jobs, backend, scheduler, overrides, as_json, quiet, ove
             scheduler=scheduler or cfg.execution.scheduler)
     except ValueError as exc:
         raise BadInput(f"{config}: execution: {exc}") from None
+    execution = _checked_execution(execution, quiet)
     if dry_run:
         _dry_run(cfg, execution, as_json)
         return
@@ -152,7 +157,41 @@ def run(config, output, jobs, backend, scheduler, overrides, as_json, quiet, ove
     except BackendError as exc:
         raise BadInput(str(exc)) from None
     with stack:
-        _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on)
+        try:
+            _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on)
+        except BaseException:  # a failed or interrupted run: its loky workers go now, not
+            stop_workers()     # after the chunks queued to them (or loky's idle timeout)
+            raise
+
+
+def _checked_execution(execution, quiet):
+    """The execution options ``run`` uses: a scheduler given without the Dask backend is bad
+    usage, and more local workers than CPUs are capped (with a note on stderr).
+
+    A scheduler given on the command line or in $VIBROSWEEP_SCHEDULER with another backend
+    is an error rather than a hint to use Dask: the backend is chosen in one place (option,
+    environment, config), and a typo in it must not send the work to a cluster, nor a
+    forgotten address keep a run local unnoticed. One in the config is left unused when
+    the backend is not dask (the command line may pick loky for one run).
+    Capping (loky only): loky starts --jobs processes here, and more than the CPUs this
+    process may use (its affinity) only compete for them. Dask is left alone: a remote
+    cluster's size is not this machine's, and a LocalCluster's size is the user's choice.
+    """
+    ctx = click.get_current_context()
+    given = ctx.get_parameter_source("scheduler")
+    if (execution.scheduler and execution.backend != "dask"
+            and given in (ParameterSource.COMMANDLINE, ParameterSource.ENVIRONMENT)):
+        where = ("--scheduler" if given is ParameterSource.COMMANDLINE
+                 else "$VIBROSWEEP_SCHEDULER")
+        raise BadInput(f"{where} {execution.scheduler}: is only used with the Dask "
+                       f"backend, but the backend is {execution.backend!r}; add "
+                       f"--backend dask, or drop {where}")
+    cpus = usable_cpus()
+    if execution.backend == "loky" and execution.jobs > cpus:
+        _echo_err(f"note: -j {execution.jobs} is more than the {cpus} CPU(s) this run may use; "
+                  f"using {cpus} worker(s)", quiet)
+        execution = replace(execution, jobs=cpus)
+    return execution
 
 
 def _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on):
@@ -227,11 +266,7 @@ def _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on):
                 "again") from None
         except (OSError, RuntimeError) as exc:  # h5py write errors: a full disk, a lost mount
             bar.close()
-            finished = int(store.done().sum()) if _still_readable(store) else "?"
-            raise click.ClickException(
-                f"{output}: writing failed ({type(exc).__name__}: {exc}); {finished} of "
-                f"{n_total} points are stored; free space or choose another -o, then run the "
-                "same command again") from None
+            _write_failed(store, output, n_total, exc)
         except TerminatedWorkerError as exc:
             bar.close()
             raise click.ClickException(
@@ -342,6 +377,31 @@ def info(result, as_json):
         click.echo("  solver: " + ", ".join(f"{k}={v}" for k, v in out["solver"].items()))
     params = out["dimensionless_parameters"]
     click.echo("  dimensionless: " + " ".join(f"{k}={v:.6g}" for k, v in params.items()))
+
+
+def _write_failed(store, output, n_total, exc) -> None:
+    """Report a failed write of the output in one line and end the run with exit code 1.
+
+    A refused point (a full disk, ``store.StoreFull``) left the file as it was: the usual
+    ClickException, and the file is closed normally. If HDF5 itself failed half-way
+    (``store.damaged``) its objects must never be freed, which has crashed the process with
+    SIGSEGV: the workers are stopped, the message printed and the process ends with
+    ``os._exit`` (the points flushed before the failure are in the file).
+    """
+    reason = getattr(exc, "strerror", None) or f"{type(exc).__name__}: {exc}"
+    reason = " ".join(str(reason).split())  # HDF5's texts span lines
+    if not store.damaged:
+        finished = int(store.done().sum()) if _still_readable(store) else "?"
+        raise click.ClickException(
+            f"{output}: writing failed after {finished} of {n_total} points ({reason}); every "
+            "finished point is kept; free space, then run the same command again to resume")
+    stop_workers()
+    store.close()  # releases the lock; does not touch HDF5 once damaged
+    click.echo(f"Error: {output}: writing failed ({reason}); every point finished before it "
+               "is kept; free space, then run the same command again to resume", err=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(1)
 
 
 def _still_readable(store) -> bool:

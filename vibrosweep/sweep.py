@@ -7,10 +7,21 @@ Work is sent to joblib in chunks of a few grid points, so that worker start-up a
 the compiled kernel from numba's cache are paid once per worker, not per point. The kernel is
 compiled in the parent before fanning out (:func:`compile_kernel`): several processes
 building the same numba cache at once is a known way to crash numba.
+
+Workers never outlive the sweep's process for long: with the loky backend each worker runs
+a watchdog thread (:func:`watch_parent`) that ends it within about
+:data:`WATCHDOG_INTERVAL` of the parent's death (a SIGKILL, a crash), idle workers exit
+after :data:`IDLE_WORKER_TIMEOUT` instead of loky's 300 s, and :func:`stop_workers` kills
+them at once when a run fails. (A worker left alive holds the parent's stdout and stderr
+open, so a shell pipe on ``vibrosweep`` would not end.)
 """
 from __future__ import annotations
 
 import math
+import os
+import threading
+import time
+import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Iterable, Iterator, Sequence
@@ -26,6 +37,16 @@ from .solvers.envelope import warm_up as warm_envelope
 DEFAULT_JOBS = 2
 #: Execution backends: joblib's loky processes on this machine, or a Dask cluster.
 BACKENDS = ("loky", "dask")
+#: Seconds an idle loky worker waits for work before it exits (loky's default: 300 s). Short,
+#: because a worker kept for reuse also keeps the parent's stdout/stderr pipes open; a new
+#: worker costs about a second (imports, numba cache).
+IDLE_WORKER_TIMEOUT = 30
+#: How often a loky worker's watchdog checks that the sweep's process is alive [s].
+WATCHDOG_INTERVAL = 0.5
+
+#: Whether this process runs a parent watchdog already (:func:`watch_parent`). The only
+#: mutable module state; per process, set once in a worker, never in the sweep's process.
+_watchdog_started = False
 
 
 class BackendError(RuntimeError):
@@ -154,6 +175,87 @@ def compile_kernel() -> None:
     warm_envelope()
 
 
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one, e.g. under
+    ``taskset`` or a batch scheduler's cgroup), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def watch_parent(parent_pid: int) -> None:
+    """Worker initializer: end this process (``os._exit``) once the sweep's process is gone.
+
+    Started in each loky worker (see :func:`_worker_backend`). A daemon thread compares
+    ``os.getppid()`` every :data:`WATCHDOG_INTERVAL` s with its value at start: a child is
+    re-parented when its parent dies, whatever killed it. Where the worker is not the direct
+    child of ``parent_pid`` (another start method) it checks that ``parent_pid`` still
+    exists instead. Does nothing in the sweep's own process.
+    """
+    global _watchdog_started
+    if _watchdog_started or os.getpid() == parent_pid:
+        return
+    _watchdog_started = True
+    direct = os.getppid() == parent_pid
+    start_ppid = os.getppid()
+
+    def parent_gone() -> bool:
+        if direct:
+            return os.getppid() != start_ppid
+        try:
+            os.kill(parent_pid, 0)
+        except ProcessLookupError:
+            return True
+        except OSError:
+            pass  # exists, owned by someone else: cannot be ours, but do not kill on doubt
+        return False
+
+    def watch() -> None:
+        while not parent_gone():
+            time.sleep(WATCHDOG_INTERVAL)
+        os._exit(1)  # no cleanup: nothing of a worker's needs saving, and its parent is gone
+
+    threading.Thread(target=watch, name="vibrosweep-parent-watchdog", daemon=True).start()
+
+
+def _worker_backend():
+    """A loky backend with the parent watchdog and a short idle timeout, if loky is the
+    active joblib backend; otherwise None (keep whatever ``parallel_config`` chose, e.g. Dask).
+
+    The settings go into the backend object, not into ``Parallel(...)``: joblib re-creates the
+    workers of a backend after a crash from the backend's own settings. Settings the caller
+    gave in ``parallel_config(backend="loky", ...)`` win.
+    """
+    try:
+        from joblib._parallel_backends import LokyBackend
+        from joblib.parallel import get_active_backend
+    except ImportError:
+        return None
+    active, _ = get_active_backend()
+    if type(active) is not LokyBackend:
+        return None
+    settings = {"idle_worker_timeout": IDLE_WORKER_TIMEOUT, "initializer": watch_parent,
+                "initargs": (os.getpid(),), **active.backend_kwargs}
+    return LokyBackend(nesting_level=active.nesting_level,
+                       inner_max_num_threads=active.inner_max_num_threads, **settings)
+
+
+def stop_workers() -> None:
+    """Kill this process's loky workers now, if it has any.
+
+    joblib keeps loky workers for reuse, and on interpreter exit waits for the chunks already
+    queued to them; after a failed run neither is wanted. A no-op with the Dask backend.
+    """
+    try:
+        from joblib.externals.loky import reusable_executor
+        executor = reusable_executor._executor  # loky's one reusable executor, or None
+    except (ImportError, AttributeError):
+        return
+    if executor is not None:
+        executor.shutdown(wait=False, kill_workers=True)
+
+
 def _run_chunk(chunk: Sequence[Task], params, protocol, options, history):
     return [(task, solve(params, protocol, task.vibration, options, history)) for task in chunk]
 
@@ -186,9 +288,19 @@ def iter_results(tasks: Sequence[Task], params: DimensionlessParameters, protoco
         return
     calls = [delayed(_run_chunk)(c, params, protocol, options, history) for c in chunks]
     jobs = min(jobs, len(chunks))  # no idle workers to start
+    backend = _worker_backend()
+    chosen = {"backend": backend} if backend is not None else {}
     try:
-        out: Iterable = Parallel(n_jobs=jobs, return_as="generator_unordered")(calls)
+        out: Iterable = Parallel(n_jobs=jobs, return_as="generator_unordered", **chosen)(calls)
     except ValueError:  # a backend that cannot return generators
-        out = Parallel(n_jobs=jobs)(calls)
-    for chunk_results in out:
-        yield from chunk_results
+        out = Parallel(n_jobs=jobs, **chosen)(calls)
+    try:
+        for chunk_results in out:
+            yield from chunk_results
+    finally:  # closed early (the caller failed): joblib aborts the chunks still queued
+        close = getattr(out, "close", None)
+        if close is not None:
+            with warnings.catch_warnings():  # "N tasks ... have been cancelled": intended
+                warnings.filterwarnings("ignore", "[0-9]+ tasks which were still being",
+                                        UserWarning)
+                close()

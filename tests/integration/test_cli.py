@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -433,10 +434,13 @@ def test_an_interrupted_sweep_resumes_to_the_uninterrupted_map(tmp_path, uninter
         assert np.isnan(ds.pull_off.values[~done]).all()
     # (a SIGKILL between a point's values and its status, written and flushed last, may leave
     # that point's numbers with status pending: it is not done and is recomputed on resume)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["resume.h5", "resume.toml"]  # no debris
+    # no debris; a SIGKILL leaves the lock's sidecar (inert), which the next run deletes
+    debris = {p.name for p in tmp_path.iterdir()} - {"resume.h5", "resume.toml"}
+    assert debris <= ({".resume.h5.lock"} if signum == signal.SIGKILL else set()), debris
 
     again = subprocess.run(command, capture_output=True, text=True, timeout=120)
     assert again.returncode == 0, again.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["resume.h5", "resume.toml"]
     assert_no_traceback(again.stderr)
     rows = json_rows(again.stdout)
     assert f"{total} grid points, {n_done} already done" in again.stderr
@@ -452,3 +456,47 @@ def test_an_interrupted_sweep_resumes_to_the_uninterrupted_map(tmp_path, uninter
     for name in COMPARED:  # bitwise: same config, same machine, -j 1
         np.testing.assert_array_equal(final[name].values, uninterrupted[name].values,
                                       err_msg=name)
+
+
+# -------------------------------------------------------------------- --jobs and --scheduler
+def _cpus() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+def test_more_jobs_than_cpus_are_capped_with_a_note_for_loky(tmp_path):
+    config = write(tmp_path / "ok.toml", toml_config())
+    cpus = _cpus()
+    result = invoke("run", config, "--dry-run", "-j", cpus + 5)
+    assert result.exit_code == 0
+    assert result.stderr == (f"note: -j {cpus + 5} is more than the {cpus} CPU(s) this run may "
+                             f"use; using {cpus} worker(s)\n")
+    assert f"backend loky with {cpus} worker(s)" in result.stdout
+    quiet = invoke("run", config, "--dry-run", "-q", "-j", cpus + 5)
+    assert quiet.exit_code == 0 and quiet.stderr == ""
+    assert f"backend loky with {cpus} worker(s)" in quiet.stdout
+    exact = invoke("run", config, "--dry-run", "-j", cpus)
+    assert exact.stderr == "" and f"with {cpus} worker(s)" in exact.stdout
+
+
+def test_jobs_are_not_capped_for_dask(tmp_path):
+    config = write(tmp_path / "ok.toml", toml_config())
+    result = invoke("run", config, "--dry-run", "--json", "--backend", "dask", "-j",
+                    _cpus() + 5)
+    assert result.exit_code == 0 and result.stderr == ""
+    assert json.loads(result.stdout)["execution"]["jobs"] == _cpus() + 5
+
+
+def test_a_scheduler_without_the_dask_backend_exits_2_in_one_line(tmp_path):
+    config = write(tmp_path / "ok.toml", toml_config())
+    output = tmp_path / "never.h5"
+    result = invoke("run", config, "-o", output, "--scheduler", "tcp://127.0.0.1:9")
+    assert result.exit_code == 2
+    assert result.stderr == ("Error: --scheduler tcp://127.0.0.1:9: is only used with the Dask "
+                             "backend, but the backend is 'loky'; add --backend dask, or drop "
+                             "--scheduler\n")
+    env = CliRunner(env={"VIBROSWEEP_SCHEDULER": "tcp://127.0.0.1:9"}).invoke(
+        main, ["run", str(config), "-o", str(output), "--backend", "loky"])
+    assert env.exit_code == 2 and env.stderr.startswith(
+        "Error: $VIBROSWEEP_SCHEDULER tcp://127.0.0.1:9: is only used with the Dask backend")
+    assert len(env.stderr.splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.toml"]  # nothing written

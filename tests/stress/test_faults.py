@@ -349,13 +349,13 @@ def test_the_parent_killed_mid_sweep_loses_nothing_and_resumes(parent_killed, re
     stored = assert_consistent(output, run.printed(), reference)
     assert len(stored) < TOTAL
     leftovers = {p.name for p in output.parent.iterdir()} - {"out.h5", "sweep.toml"}
-    assert not leftovers, leftovers  # no temporary file
+    # no temporary file; the lock's sidecar stays (inert: the kernel dropped the lock with
+    # the process), and the next run takes it over and deletes it
+    assert leftovers <= {".out.h5.lock"}, leftovers
     assert_resumes(config, output, reference, stored)
+    assert sorted(p.name for p in output.parent.iterdir()) == ["out.h5", "sweep.toml"]
 
 
-@pytest.mark.xfail(strict=True, reason="bug: loky workers outlive a parent killed with SIGKILL "
-                   "(idle, until loky's idle_worker_timeout of 300 s): sweep.iter_results "
-                   "neither lowers that timeout nor gives the workers a parent-death signal")
 def test_the_parent_killed_leaves_no_worker_behind(parent_killed):
     _, _, _, _, workers, alive = parent_killed
     assert not alive, f"{len(alive)} of {len(workers)} workers alive 5 s after the parent died"
@@ -387,12 +387,16 @@ def test_a_second_run_on_the_same_output_is_refused_while_the_first_finishes(tmp
     output = tmp_path / "out.h5"
     first = Run(config, output, jobs=1)
     first.wait_lines(1)
-    second = subprocess.run([str(VIBROSWEEP), "run", str(config), "-o", str(output), "-j", "1"],
-                            capture_output=True, text=True, timeout=120)
-    assert second.returncode == 2, second.stderr
-    [line] = second.stderr.splitlines()
-    assert line.startswith(f"Error: {output}: is open in another process"), line
+    for extra in ((), ("--overwrite",)):  # neither a resume nor a replacement gets in
+        second = subprocess.run([str(VIBROSWEEP), "run", str(config), "-o", str(output), "-j",
+                                 "1", *extra], capture_output=True, text=True, timeout=120)
+        assert second.returncode == 2, second.stderr
+        [line] = second.stderr.splitlines()
+        assert line == (f"Error: {output}: is open in another process (another vibrosweep "
+                        f"run, pid {first.proc.pid}, is writing this file); wait for it to "
+                        "finish or choose another output with -o"), line
     assert first.finish() == 0, first.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.h5", "sweep.toml"]
     assert len(first.printed()) == TOTAL  # the first run stored every point
     data = read(output)
     assert (data["status"] != Status.PENDING).all()
@@ -416,11 +420,6 @@ GO_CHILD = textwrap.dedent("""
 """)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: two runs started together on a new output both "
-                   "create it and both go on computing: each lays out its own .tmp file and "
-                   "os.replace()s it into place (store.ResultStore.open), so the first keeps "
-                   "writing into an unlinked inode: its points are lost while it reports them "
-                   "stored")
 def test_two_runs_started_together_on_a_new_output_never_both_write(tmp_path):
     """Both start at the same moment on a file that does not exist yet: one creates it and
     computes, the other must refuse (the file lock). Each pair is stopped once both have said
@@ -457,6 +456,8 @@ def test_two_runs_started_together_on_a_new_output_never_both_write(tmp_path):
         creators = sum(", 0 already done" in line for line in said)
         outcomes.append(creators)
         assert all("Traceback" not in line for line in said), said
+        refused = [line for line in said if line.startswith("Error")]
+        assert all("another vibrosweep run" in line for line in refused), said
         assert creators >= 1, said
     assert outcomes == [1, 1, 1], f"runs that created the file, per pair: {outcomes}"
 
@@ -608,11 +609,6 @@ def _fill(mount: Path, leave: int) -> Path:
     return filler
 
 
-@pytest.mark.xfail(strict=True, reason="bug: a full disk while the result file is created "
-                   "crashes the CLI with SIGSEGV in h5py (exit 139) and leaves "
-                   ".out.h5.tmp<pid> behind (store.ResultStore.open: _create_layout fails "
-                   "inside the h5py.File block); with no byte free it is exit 2 but the message "
-                   "spans two lines (HDF5's text has a newline; cli passes str(OSError) as is)")
 @pytest.mark.parametrize("leave", [8 * 1024, 0], ids=["8 kB free", "nothing free"])
 def test_a_full_disk_when_the_file_is_created_is_one_line_and_leaves_nothing(small_disk,
                                                                              config, leave):
@@ -668,10 +664,6 @@ def test_a_full_disk_mid_run_keeps_the_finished_points_and_resumes_once_freed(
     assert_resumes(config, output, reference, stored, *HISTORIES)
 
 
-@pytest.mark.xfail(strict=True, reason="bug: on a full disk the CLI dies of SIGSEGV (exit "
-                   "-11) in h5py's ObjectID dealloc after the failed write: daa7b2f catches the "
-                   "RuntimeError in cli._run_into_store, but the damaged h5py file objects "
-                   "crash when they are freed")
 def test_a_full_disk_mid_run_is_reported_in_one_clear_line(disk_full_mid_run):
     _, output, run, returncode, _, _, _ = disk_full_mid_run
     assert returncode in (1, 2), f"exit {returncode}"
@@ -680,9 +672,6 @@ def test_a_full_disk_mid_run_is_reported_in_one_clear_line(disk_full_mid_run):
     assert "No space left" in last and str(output) in last
 
 
-@pytest.mark.xfail(strict=True, reason="bug: when the parent dies of an error (here the full "
-                   "disk) the loky workers are not shut down: they outlive it by minutes "
-                   "(loky's idle timeout), holding its stdout/stderr pipes open")
 def test_no_worker_outlives_a_parent_that_failed(disk_full_mid_run):
     _, _, _, _, seen, alive, _ = disk_full_mid_run
     assert seen, "no worker was seen"

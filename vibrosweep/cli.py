@@ -403,6 +403,10 @@ def info(result, as_json):
         "dimensionless_parameters": {k[len("dimensionless_"):]: v for k, v in attrs.items()
                                      if k.startswith("dimensionless_")},
         "solver": config.get("solver"),
+        "study": attrs.get("study_kind", "pull_off_map"),
+        "models": {attrs.get("model_kind", "full"): counts,
+                   **{name: {s.label: int((codes == s).sum()) for s in Status}
+                      for name, codes in summary["group_status"].items()}},
     }
     if as_json:
         click.echo(json.dumps(out))
@@ -414,6 +418,9 @@ def info(result, as_json):
     click.echo(f"  {out['done']} of {out['points']} points done: "
                + ", ".join(f"{n} {label}" for label, n in counts.items() if n)
                + (f"; {out['ill_conditioned']} ill-conditioned" if ill is not None else ""))
+    for name, model_counts in list(out["models"].items())[1:]:
+        click.echo(f"  model {name}: " + ", ".join(f"{n} {label}" for label, n in
+                                                   model_counts.items() if n))
     if out["solver"]:
         click.echo("  solver: " + ", ".join(f"{k}={v}" for k, v in out["solver"].items()))
     params = out["dimensionless_parameters"]

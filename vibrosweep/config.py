@@ -54,8 +54,9 @@ from .solvers.result import HistoryOptions as OutputOptions
 from .solvers.result import SolverOptions
 from .models import ModelOptions, StudyOptions
 from .sweep import ExecutionOptions
-from .parameters import (JKR_PULL_OFF, MAX_AMPLITUDE, MAX_FREQUENCY, PRESETS, DimensionlessParameters, Protocol, RigParameters,
-                         Scales, reference_scales, to_dimensionless)
+from .parameters import (JKR_PULL_OFF, MAX_AMPLITUDE, MAX_FREQUENCY, MIN_FREQUENCY, PRESETS,
+                         DimensionlessParameters, Protocol, RigParameters, Scales,
+                         reference_scales, to_dimensionless)
 
 UNITS = ("dimensionless", "physical")  #: parameters.units choices
 SPACINGS = ("linear", "log")           #: grid axis table spacing choices
@@ -500,6 +501,9 @@ def config_from_dict(data: dict, source: str = "<dict>", overrides: Sequence[str
         if max(values) > limit:
             raise r.error(f"grid.{key}", f"reaches {max(values):.6g} in dimensionless units: "
                           f"must be at most {limit:g}", max(values))
+    if min(frequencies) < MIN_FREQUENCY:
+        raise r.error(f"grid.{freq_key}", f"reaches {min(frequencies):.6g} in dimensionless "
+                      f"units: must be at least {MIN_FREQUENCY:g}", min(frequencies))
     return RunConfig(source=source, units=units, params=params, protocol=protocol,
                      amplitudes=tuple(amplitudes), frequencies=tuple(frequencies), solver=solver,
                      output=output, execution=execution, model=model, study=study,

@@ -118,7 +118,8 @@ def json_row(amplitude: float, frequency: float, values: dict, result: PointResu
     if physical_axes is not None:
         row["amplitude_um"], row["frequency_Hz"] = physical_axes
     keys = ["pull_off", "pull_off_N", "pull_off_error", "enhancement", "abar_before_unload",
-            "abar_before_unload_mm", "t_detach", "wall_time", "n_steps", "periods_resolved",
+            "abar_before_unload_mm", "t_detach", "wall_time", "n_steps", "n_fallbacks",
+            "periods_resolved",
             "periods_skipped", "dwell_skipped"]
     row.update({key: _json_number(values[key]) for key in keys if key in values})
     row["status"] = Status(result.status).label

@@ -238,6 +238,10 @@ def default_end_time(params: DimensionlessParameters, protocol: Protocol) -> flo
 #: rig, and below where a period or a step size underflows.
 MAX_FREQUENCY = 1e5
 MAX_AMPLITUDE = 1e6
+#: Smallest dimensionless frequency accepted: measured to give the no-vibration detachment
+#: time within 2e-13 down to here; far below it the period overflows double precision (a
+#: period of 10^12 ω_n^-1 is 450 years on the reference rig).
+MIN_FREQUENCY = 1e-12
 
 
 @dataclass(frozen=True)
@@ -258,8 +262,9 @@ class Vibration:
     def __post_init__(self):
         _require(_finite(self.amplitude) and self.amplitude >= 0, "amplitude", self.amplitude,
                  "a finite number >= 0")
-        _require(_finite(self.frequency) and 0 < self.frequency <= MAX_FREQUENCY, "frequency",
-                 self.frequency, f"a number in (0, {MAX_FREQUENCY:g}]")
+        _require(_finite(self.frequency) and MIN_FREQUENCY <= self.frequency <= MAX_FREQUENCY,
+                 "frequency", self.frequency,
+                 f"a number in [{MIN_FREQUENCY:g}, {MAX_FREQUENCY:g}]")
         _require(self.amplitude <= MAX_AMPLITUDE, "amplitude", self.amplitude,
                  f"a number in [0, {MAX_AMPLITUDE:g}]")
 

@@ -720,7 +720,7 @@ def _check_existing(path: Path, file: h5py.File, axes, variables, extra, fingerp
 
 def read_summary(path) -> dict:
     """What a result file holds, read-only: its global attributes, the grid axes, the status
-    and ill-conditioned flags. StoreCorrupt when it is not a vibrosweep result file."""
+    (and each model group's, in ``group_status``) and ill-conditioned flags. StoreCorrupt when it is not a vibrosweep result file."""
     path = Path(path)
     if not path.exists():
         raise StoreCorrupt(f"{path}: no such file")
@@ -737,8 +737,12 @@ def read_summary(path) -> dict:
             extra = {name: file[name][()] for name in ("amplitude_um", "frequency_Hz")
                      if name in file}
             status = file["status"][()]
+            group_status = {name: node["status"][()] for name, node in file.items()
+                            if isinstance(node, h5py.Group) and "model_kind" in node.attrs
+                            and isinstance(node.get("status"), h5py.Dataset)}
             ill = file["ill_conditioned"][()] if "ill_conditioned" in file else None
     except OSError as exc:
         raise StoreCorrupt(f"{path}: cannot be read ({_one_line(exc)})") from None
     return {"attrs": attrs, "axes": axes, "physical_axes": extra, "status": status,
+            "group_status": group_status,
             "ill_conditioned": ill}

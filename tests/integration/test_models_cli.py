@@ -143,3 +143,15 @@ def test_bad_model_or_study_choices_are_one_line_errors(tmp_path, models, study,
     message = result.output.strip()
     assert needle in message and "\n" not in message and str(config) in message
     assert not (tmp_path / "bad.h5").exists()
+
+
+def test_info_counts_the_points_of_every_model(multi):
+    _, out, _ = multi
+    result = CliRunner().invoke(main, ["info", str(out), "--json"], catch_exceptions=False)
+    assert result.exit_code == 0
+    summary = json.loads(result.stdout)
+    assert summary["models"]["full"]["detached"] == 6
+    assert summary["models"]["shui2020"]["evaluated"] == 6
+    assert summary["models"]["linear"]["evaluated"] == 6
+    text = CliRunner().invoke(main, ["info", str(out)], catch_exceptions=False).stdout
+    assert "model shui2020: 6 evaluated" in text

@@ -312,22 +312,15 @@ def test_a_vibration_much_slower_than_the_run_leaves_the_detachment_as_without_v
     assert crawling.n_fallbacks == still.n_fallbacks
 
 
-@pytest.mark.parametrize("preload,frequency", [(-6.547, 5e-324), (-50.0, 1e-307)])
-def test_a_period_beyond_double_precision_is_a_failure_not_a_nan_pull_off(preload, frequency):
+@pytest.mark.parametrize("frequency", [5e-324, 1e-307, 9.9e-13])
+def test_a_period_beyond_double_precision_is_refused(frequency):
     """f̃ = 5e-324 has the period inf, f̃ = 1e-307 overflows the rest window's integral
-    F̃_c0 T̃: the run still detaches, but no one-period average exists in double precision.
-    Found while fixing the slow-vibration bug (before: detached with a NaN pull-off and an
-    infinite abar_before_unload)."""
-    params = DimensionlessParameters(**{**STUDY, "preload": preload})
-    protocol, vibration = Protocol(0.0, 2.0), Vibration(1.0, frequency)
-    for method in ("auto", "envelope"):
-        options = SolverOptions(method=method, max_wall_seconds=MAX_WALL)
-        start = time.perf_counter()
-        result = solve(params, protocol, vibration, options)
-        assert_contract(result, params, protocol, vibration, options,
-                        time.perf_counter() - start)
-        assert result.status == Status.SOLVER_FAILURE
-        assert "one-period average is not representable" in result.message
+    F̃_c0 T̃ (found while fixing the slow-vibration bug: before, detached with a NaN pull-off
+    and an infinite abar_before_unload). Frequencies below parameters.MIN_FREQUENCY = 1e-12,
+    the smallest measured to agree with no vibration, are refused with the allowed range
+    (the solver also ends such a run in solver_failure, should one be built by hand)."""
+    with pytest.raises(ValueError, match=r"frequency = .*: must be a number in \[1e-12, 100000\]"):
+        Vibration(1.0, frequency)
 
 
 #: Scenes where the cycle-skipping method ("auto" picks it) ended 0.3-9 % from brute force while

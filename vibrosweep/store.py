@@ -35,6 +35,9 @@ import io
 import json
 import math
 import os
+import signal
+import threading
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -340,7 +343,8 @@ class ResultStore:
         if history:
             root._reserve(_history_bytes(history))
         try:
-            self._write_point(file, i, j, group, scalars, history, history_attrs)
+            with _interrupts_deferred():
+                self._write_point(file, i, j, group, scalars, history, history_attrs)
         except (OSError, RuntimeError):
             # HDF5 failed half-way through its own writes: its in-memory state may no longer
             # match the file, and closing or freeing its objects has been seen to crash the
@@ -497,6 +501,45 @@ class ResultStore:
         """The file's root group, or this view's model group."""
         file = self._require_open()
         return file if self._node == "/" else file[self._node]
+
+
+#: Signals held back while a point is written (Ctrl-C, a polite kill).
+_DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextmanager
+def _interrupts_deferred():
+    """Hold SIGINT and SIGTERM until the block is done, then act on them (main thread only).
+
+    Why: a Ctrl-C between a point's values and its status left a pending point with the
+    values of a finished one (measured: a pull-off at a point of status 0 in about 1 of 9
+    interrupted runs). The status still told the truth, but a reader who does not look at it
+    would take the number. A point's writes take milliseconds; the signal is acted on right
+    after them, as the handler that was installed would have. Blocking the signal with
+    ``pthread_sigmask`` is not enough: another thread (tqdm's monitor) receives it and Python
+    raises KeyboardInterrupt in the main thread anyway, or inside a finaliser where it is
+    lost. SIGKILL cannot be held: the status-last order is what keeps that case honest.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    previous = {}
+    for signum in _DEFERRED_SIGNALS:
+        previous[signum] = signal.signal(signum, lambda number, frame: caught.append(number))
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        for signum in dict.fromkeys(caught):
+            handler = previous[signum]
+            if handler is signal.default_int_handler:
+                raise KeyboardInterrupt
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)  # the default action, now that it is back
 
 
 def _fill_value(dtype: str):

@@ -373,3 +373,28 @@ def test_a_new_file_never_replaces_one_that_appeared_meanwhile(tmp_path, monkeyp
     (tmp_path / "s.h5").unlink(missing_ok=True)
     store_module._publish(tmp, tmp_path / "s.h5", overwrite=False)
     assert (tmp_path / "s.h5").read_bytes() == b"new" and not tmp.exists()
+
+
+def test_a_ctrl_c_during_a_point_write_waits_for_the_write(tmp_path):
+    """A SIGINT that arrives while a point is written is acted on after it: the point is
+    complete (values and status), then KeyboardInterrupt is raised."""
+    import os
+    import signal
+
+    import vibrosweep.store as store_module
+
+    with open_store(tmp_path / "out.h5") as store:
+        original = store._write_point
+
+        def interrupted_write(*args, **kwargs):
+            os.kill(os.getpid(), signal.SIGINT)  # delivered now, mid-write
+            original(*args, **kwargs)
+
+        store._write_point = interrupted_write
+        with pytest.raises(KeyboardInterrupt):
+            store.write_point(1, 2, point_values(1, 2))
+        data = store.read()
+        assert data["status"][1, 2] == point_values(1, 2)["status"]
+        assert data["pull_off"][1, 2] == point_values(1, 2)["pull_off"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert store_module._DEFERRED_SIGNALS

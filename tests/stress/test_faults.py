@@ -387,14 +387,22 @@ def test_a_second_run_on_the_same_output_is_refused_while_the_first_finishes(tmp
     output = tmp_path / "out.h5"
     first = Run(config, output, jobs=1)
     first.wait_lines(1)
-    for extra in ((), ("--overwrite",)):  # neither a resume nor a replacement gets in
-        second = subprocess.run([str(VIBROSWEEP), "run", str(config), "-o", str(output), "-j",
-                                 "1", *extra], capture_output=True, text=True, timeout=120)
-        assert second.returncode == 2, second.stderr
-        [line] = second.stderr.splitlines()
-        assert line == (f"Error: {output}: is open in another process (another vibrosweep "
-                        f"run, pid {first.proc.pid}, is writing this file); wait for it to "
-                        "finish or choose another output with -o"), line
+    # the first run is paused while the others try: it cannot finish (and let them in) during
+    # their start-up, which took longer than its whole sweep in 1 of 3 runs; a stopped process
+    # keeps its lock
+    os.kill(first.proc.pid, signal.SIGSTOP)
+    try:
+        for extra in ((), ("--overwrite",)):  # neither a resume nor a replacement gets in
+            second = subprocess.run([str(VIBROSWEEP), "run", str(config), "-o", str(output),
+                                     "-j", "1", *extra], capture_output=True, text=True,
+                                    timeout=120)
+            assert second.returncode == 2, second.stderr
+            [line] = second.stderr.splitlines()
+            assert line == (f"Error: {output}: is open in another process (another vibrosweep "
+                            f"run, pid {first.proc.pid}, is writing this file); wait for it to "
+                            "finish or choose another output with -o"), line
+    finally:
+        os.kill(first.proc.pid, signal.SIGCONT)
     assert first.finish() == 0, first.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.h5", "sweep.toml"]
     assert len(first.printed()) == TOTAL  # the first run stored every point

@@ -18,7 +18,7 @@ over amplitude linspace(0.5, 10, N) × frequency linspace(8, 30, N), solver defa
      submission: ``iter_results`` called with the client up);
   4. the store: ``vibrosweep run`` on a ``--cli-size``² (30 × 30) config with -j 2 as a
      subprocess, against the same map through the library only (also a subprocess), and the
-     CLI once more in this process with ResultStore.write_point timed, so the write cost per
+     CLI once more in this process with ResultStore.write_points timed, so the write cost per
      point that the one writing process pays.
 
 Columns of the table:
@@ -337,16 +337,17 @@ def measure_store(n: int, jobs: int, error_estimate: bool, repeats: int = 1) -> 
 
         # in this process, with the store's writes timed
         spent = {"write_point_s": 0.0, "write_point_cpu_s": 0.0, "writes": 0, "open_s": 0.0}
-        write_point, open_ = store.ResultStore.write_point, store.ResultStore.open.__func__
+        # the CLI stores each chunk with one write_points call: time it, count its points
+        write_points, open_ = store.ResultStore.write_points, store.ResultStore.open.__func__
 
-        def timed_write(self, *a, **kw):
+        def timed_write(self, points, *a, **kw):
             t, c = time.perf_counter(), time.thread_time()
             try:
-                return write_point(self, *a, **kw)
+                return write_points(self, points, *a, **kw)
             finally:
                 spent["write_point_s"] += time.perf_counter() - t
                 spent["write_point_cpu_s"] += time.thread_time() - c
-                spent["writes"] += 1
+                spent["writes"] += len(points)
 
         def timed_open(cls, *a, **kw):
             t = time.perf_counter()
@@ -355,14 +356,14 @@ def measure_store(n: int, jobs: int, error_estimate: bool, repeats: int = 1) -> 
             finally:
                 spent["open_s"] += time.perf_counter() - t
 
-        store.ResultStore.write_point = timed_write
+        store.ResultStore.write_points = timed_write
         store.ResultStore.open = classmethod(timed_open)
         try:
             cpu0, t0 = time.process_time(), time.perf_counter()
             cli.main.main(args=args, standalone_mode=False)
             in_wall, in_cpu = time.perf_counter() - t0, time.process_time() - cpu0
         finally:
-            store.ResultStore.write_point = write_point
+            store.ResultStore.write_points = write_points
             store.ResultStore.open = classmethod(open_)
         loads.append(load())
         size = out.stat().st_size

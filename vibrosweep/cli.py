@@ -30,8 +30,8 @@ from .output import json_row, variable_attrs
 from .solvers import HISTORY_COLUMNS
 from .status import STATUS_MEANING, Status
 from .store import Axis, ResultStore, StoreError, Variable, read_summary
-from .sweep import (BACKENDS, BackendError, ExecutionOptions, execution_backend, iter_outcomes,
-                    plan_sweep, stop_workers, usable_cpus)
+from .sweep import (BACKENDS, BackendError, ExecutionOptions, execution_backend,
+                    iter_outcome_chunks, plan_sweep, stop_workers, usable_cpus)
 
 #: Statuses that make ``run`` exit with 1: the numbers are missing for a numerical reason.
 FAILED = (Status.SOLVER_FAILURE, Status.WALL_TIME_LIMIT, Status.STEP_LIMIT)
@@ -249,10 +249,19 @@ def _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on):
         _echo_err(f"{output}: {n_total} grid points{models}, {n_done} already done, "
                   f"{len(tasks)} to compute on {n_jobs} worker(s)", quiet)
 
-        def emit(model, i, j, values, outcome):
-            record = outcome.history if not values.get("shared") else None
-            views[model].write_point(i, j, values, record, history_attrs if record else None)
-            if as_json:
+        def emit(points):
+            """Store ``points`` [(model, i, j, values, outcome)] (one write per model), then
+            print their JSON rows: a printed point is always in the file."""
+            by_model: dict = {}
+            for model, i, j, values, outcome in points:
+                record = outcome.history if not values.get("shared") else None
+                by_model.setdefault(model, []).append(
+                    (i, j, values, record, history_attrs if record else None))
+            for model, batch in by_model.items():
+                views[model].write_points(batch)
+            if not as_json:
+                return
+            for model, i, j, values, outcome in points:
                 phys = ((cfg.amplitudes_physical[i], cfg.frequencies_physical[j])
                         if physical else None)
                 row = json_row(cfg.amplitudes[i], cfg.frequencies[j], values, outcome, phys)
@@ -262,9 +271,11 @@ def _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on):
                     row["model"] = model
                 click.echo(json.dumps(row, allow_nan=False))
 
-        def emit_copies(model, source, values, outcome):
-            for (i, j) in targets.get((model, source), ()):
-                emit(model, i, j, {**values, "shared": 1}, outcome)
+        def with_copies(model, source, values, outcome):
+            """The point and the identical scenes that take its result."""
+            return [(model, *source, values, outcome)] + [
+                (model, i, j, {**values, "shared": 1}, outcome)
+                for (i, j) in targets.get((model, source), ())]
 
         # copies whose source finished in an earlier run
         for (model, source) in targets:
@@ -272,17 +283,17 @@ def _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on):
             if done[source]:
                 values = {name: data[name][source].item() for name in data
                           if name in views[model].variables}
-                emit_copies(model, source, values, _stored_result(values))
+                emit(with_copies(model, source, values, _stored_result(values))[1:])
 
         from tqdm import tqdm
         bar = tqdm(total=len(tasks), disable=True if quiet else None, file=sys.stderr,
                    unit="pt", dynamic_ncols=True)
         try:
-            for task, outcome in iter_outcomes(tasks, by_name, cfg.params, cfg.protocol, options,
-                                               history, cfg.scales, cfg.study, jobs=n_jobs):
-                emit(task.model, task.i, task.j, outcome.values, outcome)
-                emit_copies(task.model, (task.i, task.j), outcome.values, outcome)
-                bar.update(1)
+            for chunk in iter_outcome_chunks(tasks, by_name, cfg.params, cfg.protocol, options,
+                                             history, cfg.scales, cfg.study, jobs=n_jobs):
+                emit([point for task, outcome in chunk for point in with_copies(
+                    task.model, (task.i, task.j), outcome.values, outcome)])
+                bar.update(len(chunk))
         except TimeoutError as exc:  # joblib's Dask backend: no worker connected in time
             bar.close()
             raise click.ClickException(

@@ -329,22 +329,47 @@ class ResultStore:
         counts as done only once everything else of it is in the file, even if the process
         is killed in between.
         """
+        self.write_points([(i, j, values, history, history_attrs)])
+
+    def write_points(self, points) -> None:
+        """Store several points at once, as :meth:`write_point` stores one.
+
+        points : sequence of (i, j, values, history, history_attrs), the arguments of
+            :meth:`write_point` (history and history_attrs may be None); each (i, j) once.
+
+        Each variable is written once for the whole batch, as the slab of the grid that
+        holds its points (read, changed at those points, written back: the writer is the only
+        one, under the output's lock), then one flush, then the statuses, then a flush. A
+        point counts as done only once all of its batch is in the file. Measured: 6 ms per
+        point one by one (about 40 element writes and two flushes), a few tenths of that per
+        point in batches of 8 (``scripts/bench_scale.py``).
+        """
         file = self._require_node()
-        if not (0 <= i < self.shape[0] and 0 <= j < self.shape[1]):
-            raise IndexError(f"point ({i}, {j}) is outside the grid of shape {self.shape}")
-        unknown = sorted(set(values) - set(self.variables))
-        if unknown:
-            raise KeyError(f"unknown variables {unknown}; known: {sorted(self.variables)}")
-        if "status" not in values:
-            raise ValueError("values must contain 'status' (the point would stay pending)")
-        scalars = {name: _to_scalar(var, values.get(name)) for name, var in self.variables.items()}
-        group = f"{HISTORIES}/a{i:03d}_f{j:03d}"
+        prepared = []
+        seen = set()
+        for i, j, values, history, history_attrs in points:
+            if not (0 <= i < self.shape[0] and 0 <= j < self.shape[1]):
+                raise IndexError(f"point ({i}, {j}) is outside the grid of shape {self.shape}")
+            if (i, j) in seen:
+                raise ValueError(f"point ({i}, {j}) is twice in one batch")
+            seen.add((i, j))
+            unknown = sorted(set(values) - set(self.variables))
+            if unknown:
+                raise KeyError(f"unknown variables {unknown}; known: {sorted(self.variables)}")
+            if "status" not in values:
+                raise ValueError("values must contain 'status' (the point would stay pending)")
+            scalars = {name: _to_scalar(var, values.get(name))
+                       for name, var in self.variables.items()}
+            prepared.append((i, j, scalars, history, history_attrs))
+        if not prepared:
+            return
         root = self._owner or self  # a group's view reserves space in, and damages, the file
-        if history:
-            root._reserve(_history_bytes(history))
+        need = sum(_history_bytes(p[3]) for p in prepared if p[3])
+        if need:
+            root._reserve(need)
         try:
             with _interrupts_deferred():
-                self._write_point(file, i, j, group, scalars, history, history_attrs)
+                self._write_points(file, prepared)
         except (OSError, RuntimeError):
             # HDF5 failed half-way through its own writes: its in-memory state may no longer
             # match the file, and closing or freeing its objects has been seen to crash the
@@ -352,10 +377,42 @@ class ResultStore:
             root._damaged = True
             raise
 
-    def _write_point(self, file, i, j, group, scalars, history, history_attrs) -> None:
+    def _write_points(self, file, prepared) -> None:
+        if len(prepared) == 1:  # one element per variable: no slab to read back
+            self._write_point(file, *prepared[0])
+            return
+        rows = [p[0] for p in prepared]
+        cols = [p[1] for p in prepared]
+        box = (slice(min(rows), max(rows) + 1), slice(min(cols), max(cols) + 1))
+        at = (np.array(rows) - box[0].start, np.array(cols) - box[1].start)
+        status = file["status"][box]
+        if (status[at] != 0).any():  # a rewrite: the points are not done while they change
+            status[at] = 0
+            file["status"][box] = status
+            file.file.flush()
+        for i, j, _, history, history_attrs in prepared:
+            group = f"{HISTORIES}/a{i:03d}_f{j:03d}"
+            if history:
+                self._write_history(file, i, j, history, history_attrs or {})
+            elif group in file:
+                del file[group]  # a history of an earlier run of this point would be stale
+        for name in self.variables:
+            if name == "status":
+                continue
+            dset = file[name]
+            slab = dset[box]
+            slab[at] = [p[2][name] for p in prepared]
+            dset[box] = slab
+        file.file.flush()  # everything else (raw data, the histories' metadata) reaches the OS
+        status[at] = [p[2]["status"] for p in prepared]
+        file["status"][box] = status
+        file.file.flush()
+
+    def _write_point(self, file, i, j, scalars, history, history_attrs) -> None:
         if file["status"][i, j] != 0:  # a rewrite: the point is not done while it changes
             file["status"][i, j] = 0
             file.file.flush()
+        group = f"{HISTORIES}/a{i:03d}_f{j:03d}"
         if history:
             self._write_history(file, i, j, history, history_attrs or {})
         elif group in file:

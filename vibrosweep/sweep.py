@@ -284,6 +284,14 @@ def chunked(tasks: Sequence[Task], jobs: int) -> list[list[Task]]:
 
 def _iterate(run_chunk: Callable, args: tuple, tasks: Sequence[Task], jobs: int,
              needs_kernel: bool) -> Iterator:
+    for chunk_results in _iterate_chunks(run_chunk, args, tasks, jobs, needs_kernel):
+        yield from chunk_results
+
+
+def _iterate_chunks(run_chunk: Callable, args: tuple, tasks: Sequence[Task], jobs: int,
+                    needs_kernel: bool) -> Iterator[list]:
+    """The results of ``run_chunk`` on each chunk of ``tasks``, a list per chunk, as chunks
+    finish."""
     chunks = chunked(tasks, jobs)
     if not chunks:
         return
@@ -291,7 +299,7 @@ def _iterate(run_chunk: Callable, args: tuple, tasks: Sequence[Task], jobs: int,
         compile_kernel()
     if jobs == 1 or len(chunks) == 1:
         for chunk in chunks:
-            yield from run_chunk(chunk, *args)
+            yield run_chunk(chunk, *args)
         return
     calls = [delayed(run_chunk)(c, *args) for c in chunks]
     jobs = min(jobs, len(chunks))  # no idle workers to start
@@ -302,8 +310,7 @@ def _iterate(run_chunk: Callable, args: tuple, tasks: Sequence[Task], jobs: int,
     except ValueError:  # a backend that cannot return generators
         out = Parallel(n_jobs=jobs, **chosen)(calls)
     try:
-        for chunk_results in out:
-            yield from chunk_results
+        yield from out
     finally:  # closed early (the caller failed): joblib aborts the chunks still queued
         close = getattr(out, "close", None)
         if close is not None:
@@ -334,6 +341,18 @@ def iter_outcomes(tasks: Sequence[Task], specs: Mapping[str, ModelSpec],
     """Evaluate ``tasks`` of any of the models in ``specs`` (by ``task.model``) and yield
     ``(task, outcome)`` as each finishes, as :func:`iter_results` does. The compiled kernel is
     loaded only when a task's model needs it (closed-form models do not)."""
+    for chunk_results in iter_outcome_chunks(tasks, specs, params, protocol, options, history,
+                                             scales, study, jobs):
+        yield from chunk_results
+
+
+def iter_outcome_chunks(tasks: Sequence[Task], specs: Mapping[str, ModelSpec],
+                        params: DimensionlessParameters, protocol: Protocol,
+                        options: SolverOptions, history: HistoryOptions,
+                        scales: Scales | None = None, study: StudyOptions = StudyOptions(),
+                        jobs: int = DEFAULT_JOBS) -> Iterator[list[tuple[Task, PointOutcome]]]:
+    """:func:`iter_outcomes` a chunk at a time (the points one worker call computed), so that
+    the caller can store each chunk in one write."""
     needs_kernel = any(specs[t.model].needs_kernel for t in tasks)
-    yield from _iterate(_run_outcome_chunk, (specs, params, protocol, options, history, scales,
-                                             study), tasks, jobs, needs_kernel)
+    yield from _iterate_chunks(_run_outcome_chunk, (specs, params, protocol, options, history,
+                                                    scales, study), tasks, jobs, needs_kernel)

@@ -27,6 +27,7 @@ from vibrosweep import __version__
 from vibrosweep.cli import main
 from vibrosweep.config import config_from_dict, load_config
 from vibrosweep.status import Status
+from vibrosweep.sweep import chunked
 
 STUDY = dict(k=0.0774, zeta=0.0317, v0=9.168e-4, alpha=0.531, preload=-6.547, rate=-1.0)
 PROTOCOL = dict(vibration_on=5.0, unloading_start=20.0)
@@ -420,10 +421,12 @@ def test_an_interrupted_sweep_resumes_to_the_uninterrupted_map(tmp_path, uninter
     stored = {tuple(map(int, ij)) for ij in np.argwhere(done)}
     n_done = len(stored)
     assert n_done < total, "the signal came after the sweep had finished: make the runs slower"
-    # -j 1: a point is stored (and flushed) before its line is printed, so printed ⊆ stored;
-    # at most the one point between its write and its line is stored but not printed
+    # a chunk of points is stored (and flushed) before their lines are printed, so printed ⊆
+    # stored; at most the one chunk between its write and its lines is stored but not printed
+    # (with its shared amplitude-0 copies)
     assert printed <= stored
-    assert len(stored - printed) <= 1
+    chunk = max(len(c) for c in chunked(list(range(total - 1)), 1))
+    assert len(stored - printed) <= chunk + len(RESUME_FREQUENCIES) - 1
     if signum == signal.SIGINT:
         assert f"interrupted: {n_done} of {total} points are stored in {output}" in err
     # every point marked done is complete and the same as in the uninterrupted run

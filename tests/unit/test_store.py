@@ -384,13 +384,13 @@ def test_a_ctrl_c_during_a_point_write_waits_for_the_write(tmp_path):
     import vibrosweep.store as store_module
 
     with open_store(tmp_path / "out.h5") as store:
-        original = store._write_point
+        original = store._write_points
 
         def interrupted_write(*args, **kwargs):
             os.kill(os.getpid(), signal.SIGINT)  # delivered now, mid-write
             original(*args, **kwargs)
 
-        store._write_point = interrupted_write
+        store._write_points = interrupted_write
         with pytest.raises(KeyboardInterrupt):
             store.write_point(1, 2, point_values(1, 2))
         data = store.read()
@@ -398,3 +398,30 @@ def test_a_ctrl_c_during_a_point_write_waits_for_the_write(tmp_path):
         assert data["pull_off"][1, 2] == point_values(1, 2)["pull_off"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     assert store_module._DEFERRED_SIGNALS
+
+
+def test_a_batch_of_points_is_stored_as_its_points_one_by_one(tmp_path):
+    """write_points across two rows (a slab of 2 x 4 with four points in it) gives the same
+    file as write_point on each; the points outside the batch stay pending and NaN; a batch
+    that rewrites a done point replaces it."""
+    batch = [(0, 2), (0, 3), (1, 0), (1, 1)]
+    with open_store(tmp_path / "batch.h5") as store:
+        store.write_points([(i, j, point_values(i, j), None, None) for i, j in batch])
+        together = store.read()
+    with open_store(tmp_path / "single.h5") as store:
+        for i, j in batch:
+            store.write_point(i, j, point_values(i, j))
+        single = store.read()
+    for name in ("pull_off", "n_steps", "status"):
+        np.testing.assert_array_equal(together[name], single[name])
+    assert np.isnan(together["pull_off"][0, 0]) and together["status"][1, 2] == 0
+    assert (together["status"] != 0).sum() == 4
+    with open_store(tmp_path / "batch.h5") as store:
+        again = {**point_values(0, 3), "pull_off": -1.0}
+        store.write_points([(0, 3, again, None, None), (2, 3, point_values(2, 3), None, None)])
+        data = store.read()
+    assert data["pull_off"][0, 3] == -1.0 and data["pull_off"][2, 3] == point_values(2, 3)["pull_off"]
+    assert data["pull_off"][0, 2] == point_values(0, 2)["pull_off"]
+    with pytest.raises(ValueError, match="twice"):
+        with open_store(tmp_path / "batch.h5") as store:
+            store.write_points([(0, 0, point_values(0, 0), None, None)] * 2)

@@ -104,7 +104,28 @@ def _derived_summary(cfg) -> str:
     return text
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _LazyGroup(click.Group):
+    """A command group whose commands from other modules are imported only when one of them
+    runs (click's documented lazy-loading pattern): ``fit`` pulls in scipy.optimize and
+    scipy.stats, ``plot`` the figure code; ``vibrosweep run`` starts without them (measured:
+    ``run --help`` 1.6 s before, most of it those imports)."""
+
+    #: command name -> (module, attribute)
+    lazy = {"fit": ("vibrosweep.cli_fit", "fit"), "synth": ("vibrosweep.cli_fit", "synth"),
+            "plot": ("vibrosweep.cli_plot", "plot")}
+
+    def list_commands(self, ctx):
+        return sorted({*super().list_commands(ctx), *self.lazy})
+
+    def get_command(self, ctx, name):
+        if name in self.lazy and name not in self.commands:
+            import importlib
+            module, attribute = self.lazy[name]
+            self.add_command(getattr(importlib.import_module(module), attribute), name)
+        return super().get_command(ctx, name)
+
+
+@click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="vibrosweep")
 def main():
     """Pull-off maps of vibration-enhanced soft adhesive contacts (vibroadhesion)."""
@@ -483,15 +504,3 @@ class _StoredResult:
 
 def _stored_result(values):
     return _StoredResult(values)
-
-
-def _register_commands() -> None:
-    """Commands that live in their own modules (they import nothing from this one)."""
-    from .cli_fit import fit, synth
-    from .cli_plot import plot
-
-    for command in (fit, synth, plot):
-        main.add_command(command)
-
-
-_register_commands()

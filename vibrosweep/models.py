@@ -22,7 +22,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 
-from . import companion
 from .output import POINT_VARIABLES, PointVariable, point_values, variables_for
 from .parameters import JKR_PULL_OFF, DimensionlessParameters, Protocol, Scales, Vibration
 from .physics import equilibrium_radius
@@ -124,6 +123,14 @@ def _pick(names, physical: bool, **long_names) -> tuple[PointVariable, ...]:
     return tuple(out)
 
 
+def _companion():
+    """:mod:`vibrosweep.companion`, imported when a companion model is evaluated: it pulls in
+    scipy.integrate/optimize/interpolate, which a worker running the full model never needs
+    (about 0.5 s per process)."""
+    from . import companion
+    return companion
+
+
 def _var(name, dtype, units, long_name, physical_only=False) -> PointVariable:
     return PointVariable(name, dtype, units, long_name, physical_only)
 
@@ -147,6 +154,7 @@ _HF_NAMES = ("pull_off", "enhancement", "abar_before_unload", "fbar_before_unloa
 
 
 def _evaluate_high_frequency(params, protocol, vibration, solver, history, scales, study):
+    companion = _companion()
     out = companion.solve_high_frequency(params, protocol, vibration, rtol=solver.rtol,
                                          max_wall_seconds=solver.max_wall_seconds)
     values = {name: out[name] for name in ("pull_off", "abar_before_unload",
@@ -181,6 +189,7 @@ def _shui_variables(physical):
 
 
 def _evaluate_shui(params, protocol, vibration, solver, history, scales, study):
+    companion = _companion()
     x, f = vibration.amplitude, vibration.frequency
     pull_off, abar = companion.shui_pull_off(x, f, params.k, params.zeta, full_output=True)
     estimate = companion.shui_large_amplitude_estimate(x, f, params.k, params.zeta)
@@ -228,6 +237,7 @@ def _linear_variables(physical):
 def linear_values(frequency: float, abar: float, params: DimensionlessParameters,
                   scales: Scales | None = None) -> dict:
     """The linear resonance estimate (MODEL.md §4.2) at mean radius ``abar`` and f̃."""
+    companion = _companion()
     k, zeta = params.k, params.zeta
     f_nc = float(companion.resonance_frequency(abar, k))
     f_fp = float(companion.resonance_frequency(abar, k, flat_punch=True))
@@ -295,6 +305,7 @@ def _preload_variables(physical):
 
 
 def _evaluate_preload(params, protocol, vibration, solver, history, scales, study):
+    companion = _companion()
     from .preload_study import steady_oscillation
     if vibration.amplitude == 0.0:
         status = Status.NO_SOLUTION

@@ -12,8 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
-
 from .parameters import DimensionlessParameters, Protocol, Vibration
 
 #: JKR force at zero indentation; the equation of motion is written about that position.
@@ -100,6 +98,7 @@ def equilibrium_radius(force: float) -> float:
     if not force < 1.5:
         raise ValueError(f"force {force!r} has no JKR equilibrium: must be < 1.5")
     a_hi = max(2.0 * JKR_PULL_OFF_RADIUS, (abs(force) + 3.0) ** (1.0 / 3.0) * 2.0)
+    from scipy.optimize import brentq  # here: importing scipy.optimize costs 0.4 s per process
     return brentq(lambda a: float(jkr_force(a)) - force, JKR_PULL_OFF_RADIUS, a_hi,
                   xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
 

@@ -4,8 +4,9 @@
 
 Runs ``vibrosweep run`` on each config below (resuming if its result file is already there)
 and ``vibrosweep plot`` on each result, as a user would from the shell, and prints a table:
-config, grid points, models, run time, figures written. Measured on 2 shared cores: 2 min 6 s
-in all under a load of 3-4 (the rig map, 99 points of three models, is 43 s of it).
+config, grid points, models, run time, figures written. Measured on 2 cores: 52.5 s in all
+from a fresh venv on a quiet machine (the rig map, 99 points of three models, is 23 s of it);
+2 min 6 s under a load of 3-4. Needs matplotlib: ``pip install ".[plot]"``.
 
 The set (configs under ``configs/``):
 

@@ -756,9 +756,9 @@ def time_history_figure(result: ResultData, limit: int = MAX_HISTORIES):
 def preload_resonance_figure(result: ResultData):
     """Resonance curves of a preload study: the steady indentation amplitude δ̃_A/X̃_b (top)
     and contact-radius amplitude ã_A/ā (bottom, log) vs frequency, one curve per amplitude,
-    with the linear estimates at each point's mean radius — MODEL.md §4.2 as written
-    (dotted) and the full model linearised with its spring kept (dashed, the small-amplitude
-    limit) — and the linear contact resonance at the preload radius. Points that did not
+    with the small-amplitude limit (the full model linearised with its spring kept, at the
+    rest radius, solid black; at each point's mean radius, thin dashes), MODEL.md §4.2's
+    linear estimate (dotted) and the linear contact resonance at the preload radius. Points that did not
     settle onto a periodic state (status time_limit: e.g. a slowly modulated oscillation
     near the resonance) or detached are left out and counted in the title."""
     if result.attrs.get("study_kind") != "preload":
@@ -776,7 +776,6 @@ def preload_resonance_figure(result: ResultData):
     amp = result.amplitude
     ua = "" if amp.units == "1" else f" {amp.units}"
     radius_ratio = np.asarray(v["radius_amplitude_ratio"].values, float)
-    lin = np.asarray(v["linear_indentation_amplitude_ratio"].values, float)
     lin_spring = np.asarray(v["linear_indentation_amplitude_ratio_with_spring"].values, float)
     for i, a in enumerate(amp.values):
         ok = steady[i]
@@ -784,14 +783,23 @@ def preload_resonance_figure(result: ResultData):
             continue
         color = f"C{i % 10}"
         top.plot(freq[ok], ratio[i, ok], "o-", ms=3, color=color, label=f"X = {a:.4g}{ua}")
-        top.plot(freq[ok], lin_spring[i, ok], "--", lw=1.0, color=color)
-        top.plot(freq[ok], lin[i, ok], ":", lw=1.0, color=color)
+        top.plot(freq[ok], lin_spring[i, ok], "--", lw=0.8, color=color)
         bottom.semilogy(freq[ok], radius_ratio[i, ok], "o-", ms=3, color=color)
-    top.plot([], [], "--", color="0.3", label="linear, spring kept (small-amplitude limit)")
-    top.plot([], [], ":", color="0.3", label="linear estimate, MODEL.md 4.2")
     k = result.attr("dimensionless_k")
-    f_nc = float(companion.resonance_frequency(
-        companion.preload_radius(result.attr("dimensionless_preload")), k))
+    zeta = result.attr("dimensionless_zeta")
+    a0 = companion.preload_radius(result.attr("dimensionless_preload"))
+    f_nc = float(companion.resonance_frequency(a0, k))
+    # the small-amplitude limit as a curve: both linear estimates at the rest radius on a
+    # fine grid (the points' own, at their mean radius, are the thin coloured dashes)
+    dense = np.linspace(float(np.min(v["frequency"].values)), float(np.max(v["frequency"].values)),
+                        2000)
+    top.plot(result.frequency_to_axis(dense),
+             companion.indentation_amplitude_ratio_with_spring(dense, a0, k, zeta), "-",
+             color="0.15", lw=1.0, label="linear, spring kept, at the rest radius (X → 0)")
+    top.plot(result.frequency_to_axis(dense),
+             companion.indentation_amplitude_ratio(dense, a0, k, zeta), ":", color="0.15",
+             lw=1.0, label="linear estimate of MODEL.md 4.2, at the rest radius")
+    top.plot([], [], "--", lw=0.8, color="0.3", label="linear, spring kept, at each point's ā")
     if math.isfinite(f_nc):
         for ax in (top, bottom):
             ax.axvline(float(result.frequency_to_axis(f_nc)), color="0.5", lw=0.8, ls="-.")

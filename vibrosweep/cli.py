@@ -403,6 +403,7 @@ def _dry_run(cfg, execution, as_json: bool) -> None:
     if cfg.units == "physical":
         click.echo("amplitude_um: " + ", ".join(f"{v:g}" for v in cfg.amplitudes_physical))
         click.echo("frequency_Hz: " + ", ".join(f"{v:g}" for v in cfg.frequencies_physical))
+    click.echo(f"study {cfg.study.kind}, models {', '.join(summary['models'])}")
     click.echo(f"{summary['points']} grid points, {summary['runs']} runs "
                f"(method {cfg.solver.method}, rtol {cfg.solver.rtol:g}), "
                f"backend {execution.backend} with {execution.jobs} worker(s)")

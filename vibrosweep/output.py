@@ -49,6 +49,8 @@ POINT_VARIABLES = (
     PointVariable("periods_skipped", "f8", "1", "vibration periods skipped by cycle skipping"),
     PointVariable("dwell_skipped", "f8", "1",
                   "periods of the dwell skipped once its periodic state was reached"),
+    PointVariable("method", "i1", "1",
+                  "integration method that produced the result (see flag_meanings)"),
     PointVariable("shared", "i1", "1",
                   "1 if the result was copied from an identical scene (amplitude 0: frequency "
                   "does not enter), else 0"),
@@ -65,9 +67,22 @@ def variables_for(physical: bool) -> tuple[PointVariable, ...]:
     return tuple(v for v in POINT_VARIABLES if physical or not v.physical_only)
 
 
+#: Codes of the ``method`` variable: the method whose run is the stored result (``auto``
+#: resolved; the envelope method's own fallbacks told apart). 0: another (a newer method).
+METHOD_CODES = {"dopri5": 1, "rosenbrock": 2, "envelope": 3,
+                "envelope(fallback: dopri5)": 4, "envelope(no vibration: dopri5)": 5}
+_METHOD_MEANINGS = "other dopri5 rosenbrock envelope envelope_fallback_dopri5 " \
+                   "envelope_no_vibration_dopri5"
+
+
 def variable_attrs(var: PointVariable) -> dict:
-    """Extra attributes of a variable (the status flags)."""
-    return flag_attributes() if var.name == "status" else {}
+    """Extra attributes of a variable (the flags of ``status`` and ``method``)."""
+    if var.name == "status":
+        return flag_attributes()
+    if var.name == "method":
+        return {"flag_values": list(range(len(METHOD_CODES) + 1)),
+                "flag_meanings": _METHOD_MEANINGS}
+    return {}
 
 
 def point_values(result: PointResult, scales=None, vibration_on: float = 0.0,
@@ -95,6 +110,7 @@ def point_values(result: PointResult, scales=None, vibration_on: float = 0.0,
         "periods_resolved": result.periods_resolved,
         "periods_skipped": result.periods_skipped,
         "dwell_skipped": result.dwell_skipped,
+        "method": METHOD_CODES.get(result.method, 0),
         "shared": int(shared),
     }
     if scales is not None:

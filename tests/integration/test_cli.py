@@ -503,3 +503,20 @@ def test_a_scheduler_without_the_dask_backend_exits_2_in_one_line(tmp_path):
         "Error: $VIBROSWEEP_SCHEDULER tcp://127.0.0.1:9: is only used with the Dask backend")
     assert len(env.stderr.splitlines()) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ok.toml"]  # nothing written
+
+
+def test_the_file_records_the_method_of_every_point(grid_run):
+    """The stored ``method`` code decodes (flag_meanings) to the method the JSON row names:
+    auto resolves to dopri5 without vibration and to the envelope method above the contact
+    resonance (f̃ 16.62 and 25 > 1.2 × 6.19)."""
+    _, output, result = grid_run
+    ds = open_result(output)
+    meanings = ds.method.attrs["flag_meanings"].split()
+    codes = list(ds.method.attrs["flag_values"])
+    for row in json_rows(result.stdout):
+        i = [0.0, 4.0].index(row["amplitude"])
+        j = [16.62, 25.0].index(row["frequency"])
+        stored = meanings[codes.index(int(ds.method.values[i, j]))]
+        expected = {"dopri5": "dopri5", "envelope": "envelope"}[row["method"]]
+        assert stored == expected
+    assert int(ds.method.values[0, 0]) == 1 and int(ds.method.values[1, 1]) == 3

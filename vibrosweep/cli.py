@@ -11,6 +11,7 @@ in the output file).
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 from collections import Counter
@@ -266,6 +267,10 @@ def _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on):
             n_total += done.size
             stored[spec.name] = (view.read(), done) if done.any() else (None, done)
         _echo_err(_derived_summary(cfg), quiet)
+        if "high_frequency" in by_name and any(t.model == "high_frequency" for t in tasks):
+            note = _high_frequency_cost_note(cfg)
+            if note:
+                _echo_err(note, quiet)
         models = f" x {len(specs)} models ({', '.join(by_name)})" if many else ""
         _echo_err(f"{output}: {n_total} grid points{models}, {n_done} already done, "
                   f"{len(tasks)} to compute on {n_jobs} worker(s)", quiet)
@@ -362,6 +367,25 @@ def _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on):
         click.echo(f"{n_ill} point(s) are ill-conditioned: see ill_conditioned in {output}",
                    err=True)
         sys.exit(1)
+
+
+#: Measured cost of the high-frequency model per vibration period (scipy LSODA, docs/models.md).
+HIGH_FREQUENCY_SECONDS_PER_PERIOD = (0.005, 0.030)
+
+
+def _high_frequency_cost_note(cfg) -> str | None:
+    """A warning when the high-frequency model would integrate very many periods (it steps
+    every cycle with scipy, 5-30 ms each): e.g. the rig's 60 s dwell is ~10^5 periods."""
+    from .parameters import default_end_time
+    span = default_end_time(cfg.params, cfg.protocol) - cfg.protocol.vibration_on
+    periods = max(cfg.frequencies) * span / (2 * math.pi)
+    if periods < 1e4:
+        return None
+    lo, hi = (periods * c for c in HIGH_FREQUENCY_SECONDS_PER_PERIOD)
+    return (f"note: the high_frequency model integrates every vibration period (up to "
+            f"{periods:.3g} per point here, {lo / 60:.3g}-{hi / 60:.3g} min per point at "
+            f"5-30 ms each, up to solver.max_wall_seconds = {cfg.solver.max_wall_seconds:g} s); "
+            "it is meant for short dimensionless scenes")
 
 
 def json_row_extra(values: dict) -> dict:

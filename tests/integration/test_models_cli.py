@@ -155,3 +155,23 @@ def test_info_counts_the_points_of_every_model(multi):
     assert summary["models"]["linear"]["evaluated"] == 6
     text = CliRunner().invoke(main, ["info", str(out)], catch_exceptions=False).stdout
     assert "model shui2020: 6 evaluated" in text
+
+
+def test_the_high_frequency_model_on_the_rig_warns_and_keeps_its_wall_limit(tmp_path):
+    """The rig's 60 s dwell is ~10^5 vibration periods, which the scipy-stepped companion
+    model takes minutes to hours for: the run says so, and a 1 s budget ends the point with
+    wall_time_limit (exit 1) well within a few seconds."""
+    config = tmp_path / "hf_rig.toml"
+    config.write_text("\n".join([
+        "[parameters]", 'units = "physical"', 'preset = "reference_rig"', "",
+        "[protocol]", "vibration_on_s = 0.0", "unloading_start_s = 60.0", "",
+        "[model]", 'kind = ["high_frequency"]', "", "[solver]", "max_wall_seconds = 1.0", "",
+        "[grid]", "amplitude_um = [20.0]", "frequency_Hz = [300.0]", ""]))
+    out = tmp_path / "hf_rig.h5"
+    result = run(config, "-o", out)
+    assert result.exit_code == 1
+    assert "note: the high_frequency model integrates every vibration period" in result.stderr
+    ds = xr.open_dataset(out, engine="h5netcdf")
+    assert int(ds.status[0, 0]) == int(Status.WALL_TIME_LIMIT)
+    assert float(ds.wall_time[0, 0]) < 3.0
+    assert math.isnan(float(ds.pull_off[0, 0]))

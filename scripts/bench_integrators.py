@@ -42,6 +42,7 @@ from scipy.interpolate import CubicHermiteSpline
 from vibrosweep import physics
 from vibrosweep.parameters import DimensionlessParameters, Protocol, Vibration
 from vibrosweep.solvers import SolverOptions, solve
+from _moving_average import spring_force_average_peak  # scripts/: shared by the benchmarks
 
 try:
     from numba import njit
@@ -74,21 +75,13 @@ def out_of_domain(t, x, a, s):
 
 def pull_off_from_samples(ts, xs, vs, s, ppp):
     """Max of the one-period moving average of F̃_k from samples (t̃, x̃, x̃') of a trajectory."""
-    T, p, tu = s["T"], s["p"], s["pr"].unloading_start
+    T, p = s["T"], s["p"]
     anti = CubicHermiteSpline(ts, xs, vs).antiderivative()
     n = int((ts[-1] - ts[0]) / T * ppp)
     g = ts[0] + np.arange(n + 1) * (T / ppp)
     g = g[g <= ts[-1]]
-    ix = anti(g)
-    P = lambda t: 0.5 * np.maximum(t - tu, 0.0) ** 2          # ∫ max(t − t̃_u, 0) dt
-    xk_mean = s["init"].spring_top + p.rate * (P(g[ppp:]) - P(g[:-ppp])) / T
-    M = p.k * ((ix[ppp:] - ix[:-ppp]) / T - xk_mean) + physics.ZERO_INDENTATION_FORCE
-    j = int(np.argmax(M))
-    if 0 < j < len(M) - 1:                                      # parabola through the top 3
-        den = M[j + 1] - 2 * M[j] + M[j - 1]
-        if den < 0:
-            return M[j] - (M[j + 1] - M[j - 1]) ** 2 / (8 * den)
-    return M[j]
+    return spring_force_average_peak(g, anti(g), T, ppp, p.k, p.rate, s["init"].spring_top,
+                                     s["pr"].unloading_start)
 
 
 def row(s, method, rtol, wall, rhs, steps, po, notes, **extra):

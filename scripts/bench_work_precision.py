@@ -77,6 +77,7 @@ from vibrosweep.parameters import (REFERENCE_RIG, DimensionlessParameters, Proto
                                    to_dimensionless)
 from vibrosweep.solvers import HistoryOptions, SolverOptions, solve
 from vibrosweep.status import Status
+from _moving_average import spring_force_average_peak  # scripts/: shared by the benchmarks
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_REF_CACHE = REPO / "bench-cache" / "work_precision_refs.json"
@@ -361,19 +362,11 @@ def bench_method(s, method, rtol, estimate):
 # ---- scipy baseline --------------------------------------------------------------------------
 def pull_off_from_samples(ts, xs, vs, s, ppp):
     """Max of the one-period moving average of F̃_k from samples (t̃, x̃, x̃') on a grid of ppp
-    points per period (as in scripts/bench_integrators.py)."""
-    T, p, tu = s["vb"].period, s["p"], s["pr"].unloading_start
+    points per period."""
+    T, p = s["vb"].period, s["p"]
     anti = CubicHermiteSpline(ts, xs, vs).antiderivative()
-    ix = anti(ts)
-    P = lambda t: 0.5 * np.maximum(t - tu, 0.0) ** 2          # ∫ max(t − t̃_u, 0) dt
-    xk_mean = s["init"].spring_top + p.rate * (P(ts[ppp:]) - P(ts[:-ppp])) / T
-    M = p.k * ((ix[ppp:] - ix[:-ppp]) / T - xk_mean) + physics.ZERO_INDENTATION_FORCE
-    j = int(np.argmax(M))
-    if 0 < j < len(M) - 1:                                     # parabola through the top 3
-        den = M[j + 1] - 2 * M[j] + M[j - 1]
-        if den < 0:
-            return M[j] - (M[j + 1] - M[j - 1]) ** 2 / (8 * den)
-    return M[j]
+    return spring_force_average_peak(ts, anti(ts), T, ppp, p.k, p.rate, s["init"].spring_top,
+                                     s["pr"].unloading_start)
 
 
 def bench_scipy(s, method, rtol, cap, ppp):

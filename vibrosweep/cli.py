@@ -27,7 +27,7 @@ from joblib.externals.loky.process_executor import TerminatedWorkerError
 from . import __version__
 from .config import ConfigError, config_fingerprint, load_config, resolved_json
 from .models import model_specs
-from .output import json_row, variable_attrs
+from .output import json_row, json_values, variable_attrs
 from .solvers import HISTORY_COLUMNS
 from .status import STATUS_MEANING, Status
 from .store import Axis, ResultStore, StoreError, Variable, read_summary
@@ -292,7 +292,7 @@ def _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on):
                         if physical else None)
                 row = json_row(cfg.amplitudes[i], cfg.frequencies[j], values, outcome, phys)
                 if model != "full":
-                    row.update({k: v for k, v in json_row_extra(values).items() if k not in row})
+                    row.update({k: v for k, v in json_values(values).items() if k not in row})
                 if many or model != "full":
                     row["model"] = model
                 click.echo(json.dumps(row, allow_nan=False))
@@ -386,12 +386,6 @@ def _high_frequency_cost_note(cfg) -> str | None:
             f"{periods:.3g} per point here, {lo / 60:.3g}-{hi / 60:.3g} min per point at "
             f"5-30 ms each, up to solver.max_wall_seconds = {cfg.solver.max_wall_seconds:g} s); "
             "it is meant for short dimensionless scenes")
-
-
-def json_row_extra(values: dict) -> dict:
-    """The values of a companion model's point for its ``--json`` row (JSON numbers)."""
-    return {k: (v if not (isinstance(v, float) and not np.isfinite(v)) else None)
-            for k, v in values.items() if k != "status"}
 
 
 def _dry_run(cfg, execution, as_json: bool) -> None:

@@ -318,7 +318,7 @@ def _evaluate_preload(params, protocol, vibration, solver, history, scales, stud
     abar, f = s.mean_radius, vibration.frequency
     steady = s.status == Status.STEADY
     values = dict(mean_radius=abar, radius_amplitude=s.radius_amplitude,
-                  radius_amplitude_ratio=s.radius_amplitude / abar,
+                  radius_amplitude_ratio=s.radius_amplitude_ratio,
                   mean_indentation=s.mean_indentation,
                   indentation_amplitude=s.indentation_amplitude,
                   indentation_amplitude_ratio=s.indentation_amplitude / vibration.amplitude,

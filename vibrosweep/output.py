@@ -127,6 +127,12 @@ def _json_number(x):
     return x
 
 
+def json_values(values: dict) -> dict:
+    """Every value of a point but its status, as JSON numbers (the ``--json`` row of a
+    companion model or a preload study carries them all)."""
+    return {k: _json_number(v) for k, v in values.items() if k != "status"}
+
+
 def json_row(amplitude: float, frequency: float, values: dict, result: PointResult,
              physical_axes: tuple[float, float] | None = None) -> dict:
     """The ``--json`` object of one grid point."""

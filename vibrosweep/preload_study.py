@@ -45,7 +45,7 @@ import numpy as np
 from . import kernel as K
 from .parameters import DimensionlessParameters, Protocol, Vibration
 from .solvers.dopri5 import Workspace, run_kernel
-from .solvers.envelope import PeriodMap
+from .solvers.envelope import PeriodMap, _Scale
 from .solvers.result import HistoryOptions, SolverOptions
 from .status import Status
 
@@ -96,15 +96,6 @@ def _extremum(samples: np.ndarray, largest: bool) -> float:
     curvature = y0 - 2.0 * y1 + y2
     peak = y1 if curvature >= 0 else y1 - 0.125 * (y2 - y0) ** 2 / curvature
     return float(peak if largest else -peak)
-
-
-def _norm(vec, ref, rtol: float, atol: float, amplitude: float, frequency: float) -> float:
-    """Weighted RMS of a state difference in units of (atol + rtol·size): x̃ and x̃' against
-    the size of the oscillation, ã against |ã|, as the envelope method weighs its
-    stroboscopic states."""
-    size = max(abs(ref[0]), abs(ref[1]) / frequency, amplitude)
-    scale = atol + rtol * np.array([size, size * frequency, abs(ref[2])])
-    return float(np.sqrt(np.mean((np.asarray(vec) / scale) ** 2)))
 
 
 def steady_oscillation(params: DimensionlessParameters, vibration: Vibration,
@@ -191,12 +182,14 @@ def _fixed_point(phi: PeriodMap, y_start, n: int, options, vibration):
     z = y_start.copy()
     mono = None
     amp, freq = vibration.amplitude, vibration.frequency
+    tolerance = _Scale(options.rtol, options.atol, amp, freq)
+    capture = _Scale(CAPTURE_RTOL, CAPTURE_RTOL * options.atol / options.rtol, amp, freq)
     for it in range(NEWTON_ITERATIONS):
         code, y1, mono, _, _ = phi(z, n, replay=it > 0)
         if code != K.OP_OK:
             return None, math.nan, False
         residual = y1 - z
-        if _norm(residual, z, options.rtol, options.atol, amp, freq) < 1e-2:
+        if tolerance(residual, z) < 1e-2:
             break
         try:
             z = z + np.linalg.solve(mono - np.eye(3), -residual)
@@ -207,8 +200,7 @@ def _fixed_point(phi: PeriodMap, y_start, n: int, options, vibration):
     rho = float(np.max(np.abs(np.linalg.eigvals(mono))))
     if not rho < 1.0:
         return None, rho, True  # an unstable orbit is not where the sphere goes
-    if _norm(y_start - z, z, CAPTURE_RTOL, CAPTURE_RTOL * options.atol / options.rtol,
-             amp, freq) > 1.0:
+    if capture(y_start - z, z) > 1.0:
         return None, rho, True
     return z, rho, True
 

@@ -50,10 +50,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from .solvers.result import HistoryOptions as OutputOptions
-from .solvers.result import SolverOptions
-from .models import ModelOptions, StudyOptions
-from .sweep import ExecutionOptions
+from .options import ExecutionOptions, ModelOptions, SolverOptions, StudyOptions
+from .options import HistoryOptions as OutputOptions
 from .parameters import (JKR_PULL_OFF, MAX_AMPLITUDE, MAX_FREQUENCY, MIN_FREQUENCY, PRESETS,
                          DimensionlessParameters, Protocol, RigParameters, Scales,
                          reference_scales, to_dimensionless)

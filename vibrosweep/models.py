@@ -26,54 +26,8 @@ from .output import POINT_VARIABLES, PointVariable, point_values, variables_for
 from .parameters import JKR_PULL_OFF, DimensionlessParameters, Protocol, Scales, Vibration
 from .physics import equilibrium_radius
 from .solvers import HistoryOptions, SolverOptions, solve
+from .options import MODEL_KINDS, STUDY_KINDS, ModelOptions, StudyOptions  # noqa: F401
 from .status import Status
-
-#: ``[model] kind`` values.
-MODEL_KINDS = ("full", "high_frequency", "shui2020", "linear")
-#: ``[study] kind`` values.
-STUDY_KINDS = ("pull_off_map", "preload")
-
-
-@dataclass(frozen=True)
-class ModelOptions:
-    """The ``[model]`` section: which models a run computes (the first at the file's root)."""
-
-    kind: tuple[str, ...] = ("full",)
-
-    def __post_init__(self):
-        kinds = (self.kind,) if isinstance(self.kind, str) else self.kind
-        if not (isinstance(kinds, (tuple, list)) and kinds
-                and all(isinstance(k, str) for k in kinds)):
-            raise ValueError(f"kind = {self.kind!r}: must be one of {', '.join(MODEL_KINDS)} "
-                             "or a non-empty list of them")
-        unknown = [k for k in kinds if k not in MODEL_KINDS]
-        if unknown:
-            raise ValueError(f"kind = {unknown[0]!r}: must be one of {', '.join(MODEL_KINDS)}")
-        if len(set(kinds)) != len(kinds):
-            raise ValueError(f"kind = {list(kinds)!r}: a model is listed twice")
-        object.__setattr__(self, "kind", tuple(kinds))
-
-
-@dataclass(frozen=True)
-class StudyOptions:
-    """The ``[study]`` section.
-
-    kind : "pull_off_map" (load, vibrate, unload to pull-off) or "preload" (vibrate at the
-        preload, no unloading: the steady oscillation amplitudes, :mod:`vibrosweep.preload_study`).
-    max_periods : preload study only: periods integrated at most before a point counts as not
-        settled (status ``time_limit``).
-    """
-
-    kind: str = "pull_off_map"
-    max_periods: int = 4000
-
-    def __post_init__(self):
-        if self.kind not in STUDY_KINDS:
-            raise ValueError(f"kind = {self.kind!r}: must be one of {', '.join(STUDY_KINDS)}")
-        if isinstance(self.max_periods, bool) or not (isinstance(self.max_periods, int)
-                                                      and 100 <= self.max_periods <= 10**7):
-            raise ValueError(f"max_periods = {self.max_periods!r}: must be an integer in "
-                             "[100, 10000000]")
 
 
 @dataclass(frozen=True)

@@ -31,15 +31,12 @@ from typing import Callable, Iterable, Iterator, Mapping, Sequence
 import numpy as np
 from joblib import Parallel, delayed, parallel_config
 
-from .models import ModelSpec, PointOutcome, StudyOptions, evaluate_point
+from .models import ModelSpec, PointOutcome, evaluate_point
+from .options import BACKENDS, DEFAULT_JOBS, ExecutionOptions, StudyOptions  # noqa: F401
 from .parameters import DimensionlessParameters, Protocol, Scales, Vibration
 from .solvers import HistoryOptions, PointResult, SolverOptions, solve
 from .solvers.envelope import warm_up as warm_envelope
 
-#: Default number of worker processes.
-DEFAULT_JOBS = 2
-#: Execution backends: joblib's loky processes on this machine, or a Dask cluster.
-BACKENDS = ("loky", "dask")
 #: Seconds an idle loky worker waits for work before it exits (loky's default: 300 s). Short,
 #: because a worker kept for reuse also keeps the parent's stdout/stderr pipes open; a new
 #: worker costs about a second (imports, numba cache).
@@ -54,31 +51,6 @@ _watchdog_started = False
 
 class BackendError(RuntimeError):
     """The execution backend cannot be used (not installed, scheduler unreachable)."""
-
-
-@dataclass(frozen=True)
-class ExecutionOptions:
-    """Where the runs go (the ``[execution]`` section of a config). Results do not depend on it.
-
-    backend : "loky" (worker processes on this machine) or "dask" (a ``dask.distributed``
-        cluster: the one at ``scheduler``, or a LocalCluster of ``jobs`` processes).
-    jobs : worker processes for loky and for a LocalCluster.
-    scheduler : address of a running Dask scheduler, e.g. "tcp://10.0.0.5:8786".
-    """
-
-    backend: str = "loky"
-    jobs: int = DEFAULT_JOBS
-    scheduler: str | None = None
-
-    def __post_init__(self):
-        if self.backend not in BACKENDS:
-            raise ValueError(f"backend = {self.backend!r}: must be one of "
-                             + ", ".join(map(repr, BACKENDS)))
-        if isinstance(self.jobs, bool) or not isinstance(self.jobs, int) or self.jobs < 1:
-            raise ValueError(f"jobs = {self.jobs!r}: must be an integer >= 1")
-        if self.scheduler is not None and not (isinstance(self.scheduler, str) and self.scheduler):
-            raise ValueError(f"scheduler = {self.scheduler!r}: must be an address such as "
-                             "'tcp://host:8786'")
 
 
 @contextmanager

@@ -5,85 +5,8 @@ import math
 from dataclasses import dataclass, field
 
 from ..status import Status
-from ..validation import is_finite_number as _is_number
-from ..validation import is_integer as _is_integer
-from ..validation import require as _check
 
-#: Names ``SolverOptions.method`` accepts ("auto" picks per scene); kept in step with
-#: :data:`vibrosweep.solvers.METHODS` by a test.
-METHOD_NAMES = ("auto", "dopri5", "rosenbrock", "envelope")
-HISTORY_MODES = ("none", "averaged", "raw")
-
-
-
-
-@dataclass(frozen=True)
-class SolverOptions:
-    """How to integrate one run.
-
-    Parameters
-    ----------
-    method : str
-        A name from :data:`vibrosweep.solvers.METHODS`.
-    rtol, atol : float  [-]
-        Relative and absolute local error tolerances on (x̃, x̃', ã).
-    max_wall_seconds : float  [s]
-        Wall-clock limit of one point, all its solves together (the error estimate's second
-        solve and the cycle-skipping method's brute-force fallback included): status
-        ``wall_time_limit`` past it, or a missing error estimate when only the second solve
-        is cut.
-    max_steps : int
-        Accepted-step budget of one run (status ``step_limit`` past it).
-    error_estimate : bool
-        Solve a detached run a second time at rtol/10 and atol/10: the difference is the
-        pull-off error estimate, and a jump between the two (the second does not detach, or a
-        difference beyond max(100 rtol, 1e-4)) flags the point ``ill_conditioned``. When the
-        second solve runs out of wall time or steps, the estimate is missing (NaN, not flagged).
-    """
-
-    method: str = "auto"
-    rtol: float = 1e-6
-    atol: float = 1e-9
-    max_wall_seconds: float = 600.0
-    max_steps: int = 2_000_000_000
-    error_estimate: bool = True
-
-    def __post_init__(self):
-        _check(isinstance(self.error_estimate, bool), "error_estimate", self.error_estimate,
-               "true or false")
-        _check(isinstance(self.method, str) and self.method in METHOD_NAMES, "method",
-               self.method, "one of " + ", ".join(map(repr, METHOD_NAMES)))
-        _check(_is_number(self.rtol) and 1e-14 <= self.rtol <= 1e-1, "rtol", self.rtol,
-               "a number in [1e-14, 0.1]")
-        _check(_is_number(self.atol) and 1e-16 <= self.atol <= 1e-1, "atol", self.atol,
-               "a number in [1e-16, 0.1]")
-        _check(_is_number(self.max_wall_seconds) and self.max_wall_seconds > 0,
-               "max_wall_seconds", self.max_wall_seconds, "a finite number > 0 [s]")
-        _check(_is_integer(self.max_steps) and self.max_steps >= 1, "max_steps", self.max_steps,
-               "an integer >= 1")
-
-
-@dataclass(frozen=True)
-class HistoryOptions:
-    """Which time histories a run keeps (the ``[output]`` section of a config).
-
-    histories : "none" | "averaged" (phase-aligned period averages t̃, ā, F̄_k) | "raw" (every
-    ``raw_stride``-th accepted step: t̃, x̃, x̃', ã, δ̃, F̃_k; once ``raw_max_samples`` rows are
-    kept, every second one is dropped and the stride doubled, so the whole run stays covered).
-    """
-
-    histories: str = "none"
-    raw_stride: int = 10
-    raw_max_samples: int = 200_000
-
-    def __post_init__(self):
-        _check(isinstance(self.histories, str) and self.histories in HISTORY_MODES, "histories",
-               self.histories, "one of " + ", ".join(map(repr, HISTORY_MODES)))
-        _check(_is_integer(self.raw_stride) and self.raw_stride >= 1, "raw_stride",
-               self.raw_stride, "an integer >= 1")
-        _check(_is_integer(self.raw_max_samples) and 100 <= self.raw_max_samples <= 10 ** 7,
-               "raw_max_samples", self.raw_max_samples,
-               "an integer in [100, 10^7] (rows are allocated up front: 48 bytes each)")
+from ..options import HISTORY_MODES, METHOD_NAMES, HistoryOptions, SolverOptions  # noqa: F401
 
 
 #: Columns of the history arrays, with units and long names, per mode.

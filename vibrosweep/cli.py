@@ -1,43 +1,42 @@
-"""Command-line interface: parse, call the library, report. No physics here.
+"""Command-line interface: parse, call the library, report. No physics and no orchestration
+here: ``run`` is :func:`vibrosweep.runner.run_config` with a progress bar and JSON rows.
 
 Exit codes: 0 done; 1 the run failed: with ``--fail-on failed`` (the default) some point ended
 in a numerical failure (``solver_failure``, ``wall_time_limit`` or ``step_limit``), with
 ``--fail-on ill_conditioned`` also when some point is ill-conditioned, never with
-``--fail-on never``, and also when writing the output failed mid-run (a full disk: every point
-finished before is kept); 2 bad usage, config or backend, an output file that cannot be
-created or is being written by another run; 130 interrupted (every point finished so far is
-in the output file).
+``--fail-on never``, and also when the run stopped part-way (a full disk, a dead worker:
+every point finished before is kept); 2 bad usage, config or backend, an output file that
+cannot be created or is being written by another run; 130 interrupted before every point was
+stored (every point finished so far is in the output file; a Ctrl-C once all points are
+stored exits 0); 141 stdout was closed (``--json | head``: the Unix convention of a process
+ended by SIGPIPE; every finished point is kept).
+
+Quiet (``-q``): stdout carries only data (JSON rows, ``--dry-run``'s summary); stderr only
+errors that stop the command. A ``--fail-on`` verdict is then told by the exit code alone.
 """
 from __future__ import annotations
 
 import json
-import math
 import os
+import signal
 import sys
-from collections import Counter
-from contextlib import ExitStack
-from dataclasses import asdict, replace
+import threading
+from dataclasses import replace
 from pathlib import Path
 
 import click
-import numpy as np
 from click.core import ParameterSource
-from joblib.externals.loky.process_executor import TerminatedWorkerError
 
 from . import __version__
-from .config import ConfigError, config_fingerprint, load_config, resolved_json
-from .models import model_specs
-from .output import json_row, json_values, variable_attrs
-from .solvers import HISTORY_COLUMNS
-from .status import STATUS_MEANING, Status
-from .store import Axis, ResultStore, StoreError, Variable, read_summary
-from .sweep import (BACKENDS, BackendError, ExecutionOptions, execution_backend,
-                    iter_outcome_chunks, plan_sweep, stop_workers, usable_cpus)
+from .config import ConfigError, load_config
+from .errors import BackendError, OutputError, RunFailed, RunInterrupted
+from .options import BACKENDS, ExecutionOptions
+from .status import Status
 
-#: Statuses that make ``run`` exit with 1: the numbers are missing for a numerical reason.
-FAILED = (Status.SOLVER_FAILURE, Status.WALL_TIME_LIMIT, Status.STEP_LIMIT)
 #: ``--fail-on`` choices: what, beyond bad input, makes ``run`` exit with 1.
 FAIL_ON = ("failed", "ill_conditioned", "never")
+#: Exit status after stdout was closed (128 + SIGPIPE, as a shell reports ``yes | head``).
+EXIT_PIPE_CLOSED = 128 + signal.SIGPIPE
 
 
 class BadInput(click.ClickException):
@@ -51,58 +50,15 @@ def _echo_err(message: str, quiet: bool) -> None:
         click.echo(message, err=True)
 
 
-def _axes(cfg):
-    axes = [Axis("amplitude", np.asarray(cfg.amplitudes), "1",
-                 "vibration amplitude X_b / delta_r"),
-            Axis("frequency", np.asarray(cfg.frequencies), "1",
-                 "vibration angular frequency 2 pi f / omega_n")]
-    extra = []
-    if cfg.units == "physical":
-        extra = [("amplitude_um", "amplitude", np.asarray(cfg.amplitudes_physical), "um",
-                  "vibration amplitude"),
-                 ("frequency_Hz", "frequency", np.asarray(cfg.frequencies_physical), "Hz",
-                  "vibration frequency")]
-    return axes, extra
-
-
-def _file_attrs(cfg) -> dict:
-    attrs = {
-        "title": "vibrosweep pull-off map",
-        "vibrosweep_version": __version__,
-        "config": resolved_json(cfg),
-        "config_source": str(cfg.source),
-        "units_of_config": cfg.units,
-        "status_meanings": json.dumps({s.label: STATUS_MEANING[s] for s in Status}),
-        "study_kind": cfg.study.kind,
-        # space-separated, like CF's flag_meanings: the root's model first, then the groups
-        "models": " ".join(spec.name for spec in model_specs(cfg.model, cfg.study, False)),
-    }
-    attrs["model_kind"] = attrs["models"].split()[0]
-    if cfg.study.kind == "preload":
-        attrs["title"] = "vibrosweep preload study"
-    for name, value in asdict(cfg.params).items():
-        attrs[f"dimensionless_{name}"] = float(value)
-    attrs["dimensionless_vibration_on"] = float(cfg.protocol.vibration_on)
-    attrs["dimensionless_unloading_start"] = float(cfg.protocol.unloading_start)
-    if cfg.scales is not None:
-        attrs["scale_radius_m"] = cfg.scales.radius
-        attrs["scale_indentation_m"] = cfg.scales.indentation
-        attrs["scale_force_N"] = cfg.scales.force
-        attrs["scale_time_s"] = cfg.scales.time
-    return attrs
-
-
-def _derived_summary(cfg) -> str:
-    p = cfg.params
-    text = (f"dimensionless parameters: k={p.k:.6g} zeta={p.zeta:.6g} v0={p.v0:.6g} "
-            f"alpha={p.alpha:.6g} preload={p.preload:.6g} rate={p.rate:.6g}; "
-            f"vibration_on={cfg.protocol.vibration_on:.6g} "
-            f"unloading_start={cfg.protocol.unloading_start:.6g}")
-    if cfg.scales is not None:
-        s = cfg.scales
-        text += (f"\nscales: a_r={s.radius * 1e3:.6g} mm, delta_r={s.indentation * 1e6:.6g} um, "
-                 f"F_r={s.force * 1e3:.6g} mN, 1/omega_n={s.time * 1e3:.6g} ms")
-    return text
+def _pipe_closed() -> None:
+    """stdout's reader went away: point stdout at /dev/null (so that the interpreter's
+    final flush cannot fail again) and end with :data:`EXIT_PIPE_CLOSED`, quietly."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    sys.exit(EXIT_PIPE_CLOSED)
 
 
 class _LazyGroup(click.Group):
@@ -163,8 +119,12 @@ def run(config, output, jobs, backend, scheduler, overrides, as_json, quiet, ove
     """Compute the pull-off map of CONFIG (TOML or YAML) into an HDF5 file.
 
     A finished point is stored at once; running the same command again after an
-    interruption computes only the missing points.
+    interruption computes only the missing points. --json prints the points this run
+    stores (computed or copied from an identical scene); `vibrosweep info OUT --points
+    --json` prints every stored point as the same rows.
     """
+    from .runner import dry_run_summary
+    from .sweep import execution_backend, stop_workers
     try:
         cfg = load_config(config, overrides)
     except ConfigError as exc:
@@ -177,20 +137,134 @@ def run(config, output, jobs, backend, scheduler, overrides, as_json, quiet, ove
         raise BadInput(f"{config}: execution: {exc}") from None
     execution = _checked_execution(execution, quiet)
     if dry_run:
-        _dry_run(cfg, execution, as_json)
+        _print_dry_run(cfg, dry_run_summary(cfg, execution), as_json)
         return
     output = output or Path(Path(config).stem + ".h5")
-    stack = ExitStack()
     try:  # the backend first: an unreachable scheduler must not leave an empty file behind
-        n_jobs = stack.enter_context(execution_backend(execution))
+        backend_context = execution_backend(execution)
+        n_jobs = backend_context.__enter__()
     except BackendError as exc:
         raise BadInput(str(exc)) from None
-    with stack:
-        try:
-            _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on)
-        except BaseException:  # a failed or interrupted run: its loky workers go now, not
-            stop_workers()     # after the chunks queued to them (or loky's idle timeout)
-            raise
+    try:
+        summary = _run(cfg, output, overwrite, n_jobs, as_json, quiet)
+    except BaseException:
+        stop_workers()  # a failed or interrupted run: its loky workers go now
+        backend_context.__exit__(None, None, None)
+        raise
+    # every point is stored: a Ctrl-C from here on changes nothing (exit as if done)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    stop_workers()
+    backend_context.__exit__(None, None, None)
+    from .runner import run_summary_lines
+    for line in run_summary_lines(summary, str(output)):
+        _echo_err(line, quiet)
+    if fail_on != "never" and summary.failed:
+        from .runner import FAILED
+        _echo_err(f"{summary.failed} point(s) failed numerically "
+                  f"({', '.join(s.label for s in FAILED)}): see the status variable in {output}",
+                  quiet)
+        sys.exit(1)
+    if fail_on == "ill_conditioned" and summary.ill_conditioned:
+        _echo_err(f"{summary.ill_conditioned} point(s) are ill-conditioned: see "
+                  f"ill_conditioned in {output}", quiet)
+        sys.exit(1)
+
+
+class _Progress:
+    """A tqdm bar on stderr (none when stderr is not a terminal, or with -q) that advances
+    per point and whose clock ticks every second while a slow point runs."""
+
+    def __init__(self, quiet: bool):
+        self.quiet, self.bar, self._stop = quiet, None, threading.Event()
+        self._ticker = None
+
+    def start(self, total: int) -> None:
+        from tqdm import tqdm
+        self.bar = tqdm(total=total, disable=True if self.quiet else None, file=sys.stderr,
+                        unit="pt", dynamic_ncols=True)
+        if not self.bar.disable:
+            self._ticker = threading.Thread(target=self._tick, name="vibrosweep-progress",
+                                            daemon=True)
+            self._ticker.start()
+
+    def _tick(self) -> None:
+        while not self._stop.wait(1.0):
+            try:
+                self.bar.refresh()
+            except Exception:  # the bar was closed meanwhile
+                return
+
+    def advance(self, n: int) -> None:
+        if self.bar is not None:
+            self.bar.update(n)
+
+    def close(self) -> None:
+        self._stop.set()
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _kernel_cache_cold() -> bool:
+    """True when numba's cache of the compiled kernel is missing (the first run compiles)."""
+    from importlib.util import find_spec
+    spec = find_spec("vibrosweep.kernel")
+    if spec is None or not spec.origin:
+        return False
+    cache = Path(spec.origin).parent / "__pycache__"
+    return not any(cache.glob("kernel.*.nbi"))
+
+
+def _run(cfg, output, overwrite, n_jobs, as_json, quiet):
+    """:func:`vibrosweep.runner.run_config` with the CLI's progress bar, messages and rows,
+    and its errors as exit codes."""
+    from .runner import Reporter, run_config
+    progress = _Progress(quiet)
+
+    def row(values):
+        click.echo(json.dumps(values, allow_nan=False))
+
+    def start(total):
+        if total and _kernel_cache_cold():
+            _echo_err("compiling the solver (first run only, ~10-30 s)", quiet)
+        progress.start(total)
+
+    reporter = Reporter(message=lambda text: _echo_err(text, quiet), start=start,
+                        advance=progress.advance, row=row if as_json else None)
+    try:
+        return run_config(cfg, output, jobs=n_jobs, overwrite=overwrite, reporter=reporter)
+    except OutputError as exc:
+        raise BadInput(str(exc)) from None
+    except BrokenPipeError:
+        progress.close()
+        _pipe_closed()
+    except RunFailed as exc:
+        progress.close()
+        if exc.damaged:  # never free h5py's objects: end the process here
+            click.echo(f"Error: {exc}", err=True)
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(1)
+        raise click.ClickException(str(exc)) from None
+    except RunInterrupted as exc:
+        progress.close()
+        if exc.stored is not None and exc.stored == exc.total:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            return _summary_of_file(cfg, output)
+        click.echo(str(exc), err=True)
+        sys.exit(130)
+    finally:
+        progress.close()
+
+
+def _summary_of_file(cfg, output):
+    """The RunSummary of a finished file (after a Ctrl-C that came once every point was in)."""
+    from .runner import RunSummary, _summaries, open_store
+    with open_store(cfg, output) as store:
+        final = _summaries(cfg, store)
+    from .runner import FAILED
+    failed = sum(m.counts.get(s.label, 0) for m in final for s in FAILED)
+    return RunSummary(str(output), tuple(final), 0, 0, failed,
+                      sum(m.ill_conditioned for m in final))
 
 
 def _checked_execution(execution, quiet):
@@ -215,6 +289,7 @@ def _checked_execution(execution, quiet):
         raise BadInput(f"{where} {execution.scheduler}: is only used with the Dask "
                        f"backend, but the backend is {execution.backend!r}; add "
                        f"--backend dask, or drop {where}")
+    from .sweep import usable_cpus
     cpus = usable_cpus()
     if execution.backend == "loky" and execution.jobs > cpus:
         _echo_err(f"note: -j {execution.jobs} is more than the {cpus} CPU(s) this run may use; "
@@ -223,215 +298,44 @@ def _checked_execution(execution, quiet):
     return execution
 
 
-def _store_variables(spec) -> list[Variable]:
-    return [Variable(v.name, v.dtype, v.units, v.long_name, variable_attrs(v))
-            for v in spec.variables]
-
-
-def _run_into_store(cfg, output, overwrite, n_jobs, as_json, quiet, fail_on):
-    """Open (or resume) the output file and compute the points it lacks, for every model of
-    the config (the first at the file's root, the others in groups named after them)."""
-    physical = cfg.units == "physical"
-    specs = model_specs(cfg.model, cfg.study, physical)
-    by_name = {spec.name: spec for spec in specs}
-    axes, extra = _axes(cfg)
-    try:
-        store = ResultStore.open(
-            output, axes=axes, variables=_store_variables(specs[0]),
-            fingerprint=config_fingerprint(cfg), attrs=_file_attrs(cfg), overwrite=overwrite,
-            extra_coords=extra, groups={s.name: _store_variables(s) for s in specs[1:]},
-            group_attrs={s.name: {"model_kind": s.name, "title": s.title} for s in specs[1:]})
-    except StoreError as exc:
-        raise BadInput(f"{exc} (use --overwrite to replace it, or -o for another file)") from None
-    except OSError as exc:
-        raise BadInput(str(exc)) from None
-
-    options, history = cfg.solver, cfg.output
-    history_attrs = ({name: {"units": u, "long_name": ln}
-                      for name, u, ln in HISTORY_COLUMNS[history.histories]}
-                     if history.histories != "none" else None)
-    many = len(specs) > 1
-    with store:
-        views = {spec.name: store if k == 0 else store.group(spec.name)
-                 for k, spec in enumerate(specs)}
-        tasks, targets, n_done, n_total, stored = [], {}, 0, 0, {}
-        for spec in specs:
-            view = views[spec.name]
-            done = view.done()
-            plan = plan_sweep(cfg.amplitudes, cfg.frequencies, done, spec.name,
-                              spec.shares_zero_amplitude)
-            tasks.extend(plan.tasks)
-            for target, source in plan.copies.items():
-                targets.setdefault((spec.name, source), []).append(target)
-            n_done += int(done.sum())
-            n_total += done.size
-            stored[spec.name] = (view.read(), done) if done.any() else (None, done)
-        _echo_err(_derived_summary(cfg), quiet)
-        if "high_frequency" in by_name and any(t.model == "high_frequency" for t in tasks):
-            note = _high_frequency_cost_note(cfg)
-            if note:
-                _echo_err(note, quiet)
-        models = f" x {len(specs)} models ({', '.join(by_name)})" if many else ""
-        _echo_err(f"{output}: {n_total} grid points{models}, {n_done} already done, "
-                  f"{len(tasks)} to compute on {n_jobs} worker(s)", quiet)
-
-        def emit(points):
-            """Store ``points`` [(model, i, j, values, outcome)] (one write per model), then
-            print their JSON rows: a printed point is always in the file."""
-            by_model: dict = {}
-            for model, i, j, values, outcome in points:
-                record = outcome.history if not values.get("shared") else None
-                by_model.setdefault(model, []).append(
-                    (i, j, values, record, history_attrs if record else None))
-            for model, batch in by_model.items():
-                views[model].write_points(batch)
-            if not as_json:
-                return
-            for model, i, j, values, outcome in points:
-                phys = ((cfg.amplitudes_physical[i], cfg.frequencies_physical[j])
-                        if physical else None)
-                row = json_row(cfg.amplitudes[i], cfg.frequencies[j], values, outcome, phys)
-                if model != "full":
-                    row.update({k: v for k, v in json_values(values).items() if k not in row})
-                if many or model != "full":
-                    row["model"] = model
-                click.echo(json.dumps(row, allow_nan=False))
-
-        def with_copies(model, source, values, outcome):
-            """The point and the identical scenes that take its result."""
-            return [(model, *source, values, outcome)] + [
-                (model, i, j, {**values, "shared": 1}, outcome)
-                for (i, j) in targets.get((model, source), ())]
-
-        # copies whose source finished in an earlier run
-        for (model, source) in targets:
-            data, done = stored[model]
-            if done[source]:
-                values = {name: data[name][source].item() for name in data
-                          if name in views[model].variables}
-                emit(with_copies(model, source, values, _stored_result(values))[1:])
-
-        from tqdm import tqdm
-        bar = tqdm(total=len(tasks), disable=True if quiet else None, file=sys.stderr,
-                   unit="pt", dynamic_ncols=True)
-        try:
-            for chunk in iter_outcome_chunks(tasks, by_name, cfg.params, cfg.protocol, options,
-                                             history, cfg.scales, cfg.study, jobs=n_jobs):
-                emit([point for task, outcome in chunk for point in with_copies(
-                    task.model, (task.i, task.j), outcome.values, outcome)])
-                bar.update(len(chunk))
-        except TimeoutError as exc:  # joblib's Dask backend: no worker connected in time
-            bar.close()
-            raise click.ClickException(
-                f"the execution backend gave up ({exc}); {int(store.done().sum())} of {n_total} "
-                f"points are stored in {output}; start the workers, then run the same command "
-                "again") from None
-        except (OSError, RuntimeError) as exc:  # h5py write errors: a full disk, a lost mount
-            bar.close()
-            _write_failed(store, output, n_total, exc)
-        except TerminatedWorkerError as exc:
-            bar.close()
-            raise click.ClickException(
-                f"a worker process died ({str(exc).splitlines()[0][:160]}); "
-                f"{int(store.done().sum())} of {n_total} points are stored in {output}; run the "
-                "same command again to compute the rest") from None
-        except KeyboardInterrupt:
-            bar.close()
-            finished = int(store.done().sum())
-            click.echo(f"interrupted: {finished} of {n_total} points are stored in {output}; "
-                       "run the same command again to compute the rest", err=True)
-            sys.exit(130)
-        bar.close()
-        final = {name: view.read() for name, view in views.items()}
-    # the exit code speaks for the whole file, points of earlier runs and every model included
-    counts, n_ill, size = Counter(), 0, 0
-    for name, data in final.items():
-        model_counts = Counter(Status(int(code)) for code in data["status"].ravel()
-                               if code != Status.PENDING)
-        counts.update(model_counts)
-        size += data["status"].size
-        ill = int(data["ill_conditioned"].sum()) if "ill_conditioned" in data else 0
-        n_ill += ill
-        summary = ", ".join(f"{n} {s.label}" for s, n in sorted(model_counts.items()))
-        label = f" [{name}]" if many else ""
-        _echo_err(f"{output}{label}: {sum(model_counts.values())} of {data['status'].size} "
-                  "points done" + (f" ({summary}; {ill} ill-conditioned)" if summary else ""),
-                  quiet)
-    failed = sum(counts[s] for s in FAILED)
-    if fail_on != "never" and failed:
-        click.echo(f"{failed} point(s) failed numerically "
-                   f"({', '.join(s.label for s in FAILED)}): see the status variable in {output}",
-                   err=True)
-        sys.exit(1)
-    if fail_on == "ill_conditioned" and n_ill:
-        click.echo(f"{n_ill} point(s) are ill-conditioned: see ill_conditioned in {output}",
-                   err=True)
-        sys.exit(1)
-
-
-#: Measured cost of the high-frequency model per vibration period (scipy LSODA, docs/models.md).
-HIGH_FREQUENCY_SECONDS_PER_PERIOD = (0.005, 0.030)
-
-
-def _high_frequency_cost_note(cfg) -> str | None:
-    """A warning when the high-frequency model would integrate very many periods (it steps
-    every cycle with scipy, 5-30 ms each): e.g. the rig's 60 s dwell is ~10^5 periods."""
-    from .parameters import default_end_time
-    span = default_end_time(cfg.params, cfg.protocol) - cfg.protocol.vibration_on
-    periods = max(cfg.frequencies) * span / (2 * math.pi)
-    if periods < 1e4:
-        return None
-    lo, hi = (periods * c for c in HIGH_FREQUENCY_SECONDS_PER_PERIOD)
-    return (f"note: the high_frequency model integrates every vibration period (up to "
-            f"{periods:.3g} per point here, {lo / 60:.3g}-{hi / 60:.3g} min per point at "
-            f"5-30 ms each, up to solver.max_wall_seconds = {cfg.solver.max_wall_seconds:g} s); "
-            "it is meant for short dimensionless scenes")
-
-
-def _dry_run(cfg, execution, as_json: bool) -> None:
+def _print_dry_run(cfg, summary: dict, as_json: bool) -> None:
     """Print what ``run`` would compute."""
-    specs = model_specs(cfg.model, cfg.study, cfg.units == "physical")
-    runs = sum(len(plan_sweep(cfg.amplitudes, cfg.frequencies, None, s.name,
-                              s.shares_zero_amplitude).tasks) for s in specs)
-    summary = {
-        "config": str(cfg.source), "units": cfg.units,
-        "grid": {"amplitude": list(cfg.amplitudes), "frequency": list(cfg.frequencies)},
-        "points": len(cfg.amplitudes) * len(cfg.frequencies), "runs": runs,
-        "models": [s.name for s in specs], "study": asdict(cfg.study),
-        "dimensionless_parameters": asdict(cfg.params),
-        "protocol": {"vibration_on": cfg.protocol.vibration_on,
-                     "unloading_start": cfg.protocol.unloading_start,
-                     "t_end": cfg.protocol.t_end},
-        "solver": asdict(cfg.solver), "output": asdict(cfg.output),
-        "execution": asdict(execution),
-    }
-    if cfg.units == "physical":
-        summary["grid"]["amplitude_um"] = list(cfg.amplitudes_physical)
-        summary["grid"]["frequency_Hz"] = list(cfg.frequencies_physical)
-        s = cfg.scales
-        summary["scales"] = {"radius_m": s.radius, "indentation_m": s.indentation,
-                             "force_N": s.force, "time_s": s.time}
+    from .runner import derived_summary
     if as_json:
         click.echo(json.dumps(summary))
         return
-    click.echo(_derived_summary(cfg))
-    for key, unit in (("amplitude", ""), ("frequency", "")):
-        values = summary["grid"][key]
-        click.echo(f"{key}: {len(values)} values " + ", ".join(f"{v:.6g}" for v in values))
-    if cfg.units == "physical":
-        click.echo("amplitude_um: " + ", ".join(f"{v:g}" for v in cfg.amplitudes_physical))
-        click.echo("frequency_Hz: " + ", ".join(f"{v:g}" for v in cfg.frequencies_physical))
+    click.echo(derived_summary(cfg))
+    for axis in cfg.grid.axes:
+        click.echo(f"{axis.key}: {len(axis.values)} values "
+                   + ", ".join(f"{v:.6g}" for v in axis.values[:12])
+                   + (", ..." if len(axis.values) > 12 else ""))
+    if cfg.units == "physical" and "amplitude" in summary["grid"]:
+        for key in ("amplitude", "frequency"):
+            click.echo(f"{key} (dimensionless): "
+                       + ", ".join(f"{v:.6g}" for v in summary["grid"][key][:12]))
     click.echo(f"study {cfg.study.kind}, models {', '.join(summary['models'])}")
-    click.echo(f"{summary['points']} grid points, {summary['runs']} runs "
+    shape = " x ".join(map(str, summary["shape"]))
+    click.echo(f"{summary['points']} grid points ({shape}), {summary['runs']} runs "
                f"(method {cfg.solver.method}, rtol {cfg.solver.rtol:g}), "
-               f"backend {execution.backend} with {execution.jobs} worker(s)")
+               f"backend {summary['execution']['backend']} with "
+               f"{summary['execution']['jobs']} worker(s)")
 
 
 @main.command()
 @click.argument("result", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--json", "as_json", is_flag=True, help="One JSON object on stdout.")
-def info(result, as_json):
+@click.option("--json", "as_json", is_flag=True,
+              help="One JSON object on stdout (with --points: one per stored point).")
+@click.option("--points", is_flag=True,
+              help="Print every stored point (of every model) as the JSON rows `run --json` "
+                   "prints, in the file's order; needs --json.")
+def info(result, as_json, points):
     """Print what the result file RESULT holds: config, grid, points per status, version."""
+    from .store import StoreError, read_summary
+    if points and not as_json:
+        raise BadInput("--points prints JSON rows: add --json")
+    if points:
+        _print_stored_rows(result)
+        return
     try:
         summary = read_summary(result)
     except StoreError as exc:
@@ -445,9 +349,13 @@ def info(result, as_json):
         config = {}
     out = {
         "file": str(result), "vibrosweep_version": attrs.get("vibrosweep_version"),
+        "format_version": int(attrs.get("format_version", 1)),
         "config_source": attrs.get("config_source"), "units": attrs.get("units_of_config"),
+        "grid_kind": attrs.get("grid_kind", "product"),
+        "dims": list(summary["axes"]), "shape": list(status.shape),
         "grid": {name: values.tolist() for name, values in
-                 {**summary["axes"], **summary["physical_axes"]}.items()},
+                 {**summary["axes"], **{k: v for k, v in summary["coordinates"].items()
+                                        if v.ndim == 1}}.items()},
         "points": int(status.size), "done": int((status != Status.PENDING).sum()),
         "status_counts": counts,
         "ill_conditioned": int(ill.sum()) if ill is not None else None,
@@ -462,8 +370,8 @@ def info(result, as_json):
     if as_json:
         click.echo(json.dumps(out))
         return
-    click.echo(f"{result}: vibrosweep {out['vibrosweep_version']}, config {out['config_source']}"
-               f" ({out['units']})")
+    click.echo(f"{result}: vibrosweep {out['vibrosweep_version']} (format "
+               f"{out['format_version']}), config {out['config_source']} ({out['units']})")
     for name, values in out["grid"].items():
         click.echo(f"  {name}: {len(values)} values, {min(values):.6g} .. {max(values):.6g}")
     click.echo(f"  {out['done']} of {out['points']} points done: "
@@ -478,48 +386,13 @@ def info(result, as_json):
     click.echo("  dimensionless: " + " ".join(f"{k}={v:.6g}" for k, v in params.items()))
 
 
-def _write_failed(store, output, n_total, exc) -> None:
-    """Report a failed write of the output in one line and end the run with exit code 1.
-
-    A refused point (a full disk, ``store.StoreFull``) left the file as it was: the usual
-    ClickException, and the file is closed normally. If HDF5 itself failed half-way
-    (``store.damaged``) its objects must never be freed, which has crashed the process with
-    SIGSEGV: the workers are stopped, the message printed and the process ends with
-    ``os._exit`` (the points flushed before the failure are in the file).
-    """
-    reason = getattr(exc, "strerror", None) or f"{type(exc).__name__}: {exc}"
-    reason = " ".join(str(reason).split())  # HDF5's texts span lines
-    if not store.damaged:
-        finished = int(store.done().sum()) if _still_readable(store) else "?"
-        raise click.ClickException(
-            f"{output}: writing failed after {finished} of {n_total} points ({reason}); every "
-            "finished point is kept; free space, then run the same command again to resume")
-    stop_workers()
-    store.close()  # releases the lock; does not touch HDF5 once damaged
-    click.echo(f"Error: {output}: writing failed ({reason}); every point finished before it "
-               "is kept; free space, then run the same command again to resume", err=True)
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(1)
-
-
-def _still_readable(store) -> bool:
+def _print_stored_rows(result) -> None:
+    """Every stored point of RESULT as `run --json` rows (pending points left out)."""
+    from .runner import stored_rows
     try:
-        store.done()
-        return True
-    except Exception:
-        return False
-
-
-class _StoredResult:
-    """The fields of a stored point that :func:`json_row` needs, for copies on resume."""
-
-    def __init__(self, values):
-        self.status = Status(int(values["status"]))
-        self.message = "copied from an identical scene computed earlier"
-        self.method = ""
-        self.history = None
-
-
-def _stored_result(values):
-    return _StoredResult(values)
+        for row in stored_rows(result):
+            click.echo(json.dumps(row, allow_nan=False))
+    except OutputError as exc:
+        raise BadInput(str(exc)) from None
+    except BrokenPipeError:
+        _pipe_closed()

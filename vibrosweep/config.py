@@ -50,6 +50,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from .errors import VibrosweepError
+from .grid import Combo, Grid, GridAxis
 from .options import ExecutionOptions, ModelOptions, SolverOptions, StudyOptions
 from .options import HistoryOptions as OutputOptions
 from .parameters import (JKR_PULL_OFF, MAX_AMPLITUDE, MAX_FREQUENCY, MIN_FREQUENCY, PRESETS,
@@ -91,7 +93,7 @@ _COUNTERPARTS = {
 _MISSING = object()
 
 
-class ConfigError(ValueError):
+class ConfigError(VibrosweepError, ValueError):
     """One-line, actionable message: '<file>: <section.key> = <value!r>: <what is wrong / allowed>'."""
 
     def __init__(self, message: str):
@@ -102,29 +104,58 @@ class ConfigError(ValueError):
 class RunConfig:
     """A validated run: everything the solver needs, in dimensionless form.
 
-    ``amplitudes`` are X̃_b and ``frequencies`` f̃ (for physical configs converted from
-    ``amplitudes_physical`` [µm] and ``frequencies_physical`` [Hz] as given); ``protocol`` is in
-    t̃. ``rig`` [SI] and ``scales`` are set for physical configs only. ``resolved`` is the full
-    config in file key names, defaults filled in and overrides applied; it loads back to an
-    equal RunConfig with :func:`config_from_dict`.
+    ``grid`` holds the axes (any number key of ``[parameters]``/``[protocol]`` besides the
+    vibration's amplitude and frequency) and the resolved scene of every point
+    (:class:`vibrosweep.grid.Grid`). ``params``, ``protocol``, ``rig`` and ``scales`` are those
+    of the grid's first combination of axis values (the only one when no parameter is
+    swept); ``rig`` [SI] and ``scales`` are set for physical configs only. ``resolved`` is the
+    full config in file key names, defaults filled in and overrides applied; it loads back to
+    an equal RunConfig with :func:`config_from_dict`.
     """
 
     source: str
     units: str
     params: DimensionlessParameters
     protocol: Protocol
-    amplitudes: tuple[float, ...]
-    frequencies: tuple[float, ...]
-    solver: SolverOptions
-    output: OutputOptions
+    grid: Grid = field(compare=False)
+    solver: SolverOptions = field(default_factory=SolverOptions)
+    output: OutputOptions = field(default_factory=OutputOptions)
     execution: ExecutionOptions = field(default_factory=ExecutionOptions)
     model: ModelOptions = field(default_factory=ModelOptions)
     study: StudyOptions = field(default_factory=StudyOptions)
     rig: RigParameters | None = None
     scales: Scales | None = None
-    amplitudes_physical: tuple[float, ...] | None = None
-    frequencies_physical: tuple[float, ...] | None = None
     resolved: dict = field(default_factory=dict, compare=False)
+    base_dir: str = field(default=".", compare=False)
+    #: the resolved config as canonical JSON: what equality and hashing compare
+    canonical: str = field(default="", repr=False)
+
+    @property
+    def physical(self) -> bool:
+        return self.units == "physical"
+
+    # the amplitude x frequency view of the grid, at its first combination of the other axes
+    @property
+    def amplitudes(self) -> tuple[float, ...]:
+        """X̃_b of the amplitude axis (at the first combination of the other axes)."""
+        g = self.grid
+        return tuple(float(x) for x in (g.amplitude[0] if g.kind == "product" else g.amplitude))
+
+    @property
+    def frequencies(self) -> tuple[float, ...]:
+        """f̃ of the frequency axis (at the first combination of the other axes)."""
+        g = self.grid
+        return tuple(float(x) for x in (g.frequency[0] if g.kind == "product" else g.frequency))
+
+    @property
+    def amplitudes_physical(self) -> tuple[float, ...] | None:
+        """The amplitude axis as given [µm] (physical configs)."""
+        return self.grid.axis("amplitude").values if self.physical else None
+
+    @property
+    def frequencies_physical(self) -> tuple[float, ...] | None:
+        """The frequency axis as given [Hz] (physical configs)."""
+        return self.grid.axis("frequency").values if self.physical else None
 
 
 class _UniqueKeySafeLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
@@ -348,14 +379,14 @@ def _protocol(r: _Reader, table: dict, units: str, rig: RigParameters | None):
     return protocol, given
 
 
-def _axis(r: _Reader, key: str, value, positive: bool) -> list[float]:
-    """Grid axis values as given: a number, a non-empty list, or {start, stop, num, spacing}."""
-    bound = "must be > 0" if positive else "must be >= 0"
+def _axis(r: _Reader, key: str, value, name: str, units: str) -> list[float]:
+    """Grid axis values as given: a number, a non-empty list, or {start, stop, num, spacing}.
+    ``key`` is where it is in the file (``grid.<name>``); the vibration's amplitude must be
+    >= 0 and its frequency > 0 here, every other key is checked by its own section's rules."""
 
     def checked(k, v):
         number = r.number(k, v)
-        if not (number > 0 if positive else number >= 0):
-            raise r.error(k, bound, v)
+        _check_vibration_value(r, k, name, number, units, v)
         return number
 
     if isinstance(value, dict):
@@ -388,17 +419,261 @@ def _axis(r: _Reader, key: str, value, positive: bool) -> list[float]:
     return values
 
 
-def _grid(r: _Reader, table: dict, units: str):
-    """(amplitudes, frequencies) as given, in the config's units."""
+#: Units and long names of the keys a grid can sweep: key -> (quantity, units, long_name).
+_AXIS_INFO = {
+    "amplitude": ("amplitude", "1", "vibration amplitude X_b / delta_r"),
+    "frequency": ("frequency", "1", "vibration angular frequency 2 pi f / omega_n"),
+    "k": ("k", "1", "spring stiffness k / ((4/3) E* a_r)"),
+    "zeta": ("zeta", "1", "damping ratio of the free oscillator"),
+    "v0": ("v0", "1", "Gent-Schultz reference crack speed v0 / (omega_n a_r)"),
+    "alpha": ("alpha", "1", "Gent-Schultz exponent"),
+    "preload": ("preload", "1", "preload F_c0 / (pi R dgamma0) (negative: compressive)"),
+    "rate": ("rate", "1", "unloading rate r / (omega_n delta_r)"),
+    "vibration_on": ("vibration_on", "1", "vibration onset omega_n t_on"),
+    "unloading_start": ("unloading_start", "1", "start of unloading omega_n t_u"),
+    "t_end": ("t_end", "1", "simulated-time limit omega_n t_end"),
+    "amplitude_um": ("amplitude", "um", "vibration amplitude"),
+    "frequency_Hz": ("frequency", "Hz", "vibration frequency"),
+    "radius_mm": ("radius_mm", "mm", "sphere radius of curvature"),
+    "natural_frequency_rad_per_s": ("natural_frequency_rad_per_s", "rad/s",
+                                    "natural angular frequency of the free oscillator"),
+    "damping_ratio": ("zeta", "1", "damping ratio of the free oscillator"),
+    "stiffness_N_per_m": ("k", "N/m", "spring stiffness"),
+    "modulus_MPa": ("modulus_MPa", "MPa", "effective contact modulus under vibration"),
+    "work_of_adhesion_mJ_per_m2": ("work_of_adhesion_mJ_per_m2", "mJ/m2",
+                                   "thermodynamic work of adhesion"),
+    "v0_um_per_s": ("v0", "um/s", "Gent-Schultz reference crack speed"),
+    "alpha_physical": ("alpha", "1", "Gent-Schultz exponent"),
+    "preload_mN": ("preload", "mN", "preload (negative: compressive)"),
+    "rate_um_per_s": ("rate", "um/s", "unloading rate of the spring's upper end"),
+    "vibration_on_s": ("vibration_on", "s", "vibration onset"),
+    "unloading_start_s": ("unloading_start", "s", "start of unloading"),
+    "t_end_s": ("t_end", "s", "simulated-time limit"),
+}
+
+
+def _sweepable(units: str) -> dict:
+    """key -> section of every key a ``[grid]`` of this unit system may sweep."""
+    params = _DIMENSIONLESS_PARAMETERS if units == "dimensionless" else tuple(_PHYSICAL_PARAMETERS)
+    out = dict.fromkeys(_GRID_KEYS[units], "vibration")
+    out.update(dict.fromkeys(params, "parameters"))
+    out.update(dict.fromkeys(_PROTOCOL_KEYS[units], "protocol"))
+    return out
+
+
+def _axis_info(key: str, units: str) -> tuple[str, str, str]:
+    if key == "alpha" and units == "physical":
+        return _AXIS_INFO["alpha_physical"]
+    return _AXIS_INFO[key]
+
+
+def _grid_tables(r: _Reader, table: dict, units: str, base_dir: Path):
+    """The grid's {key: [values]} in the config's order, and its kind ("product"/"points")."""
+    sweepable = _sweepable(units)
+    other = _sweepable(_other(units))
+    allowed = (*sweepable, "points")
     amp_key, freq_key = _GRID_KEYS[units]
-    r.keys("grid", table, (amp_key, freq_key), (amp_key, freq_key), _GRID_KEYS[_other(units)])
-    amplitudes = _axis(r, f"grid.{amp_key}", table[amp_key], positive=False)
-    frequencies = _axis(r, f"grid.{freq_key}", table[freq_key], positive=True)
-    size = len(amplitudes) * len(frequencies)
+    r.keys("grid", table, allowed, () if "points" in table else (amp_key, freq_key),
+           tuple(k for k in other if k not in sweepable))
+    if "points" in table:
+        extra = [k for k in table if k != "points"]
+        if extra:
+            raise r.error(f"grid.{extra[0]}", "with grid.points every key is a column of the "
+                          "points: move it there", table[extra[0]])
+        columns = _points_table(r, table["points"], base_dir)
+        r.keys("grid.points", columns, sweepable, (amp_key, freq_key),
+               tuple(k for k in other if k not in sweepable), kind="column")
+        values = {}
+        for key, column in columns.items():
+            checked = []
+            for i, v in enumerate(column):
+                number = r.number(f"grid.points.{key}[{i}]", v)
+                _check_vibration_value(r, f"grid.points.{key}[{i}]", key, number, units, v)
+                checked.append(number)
+            values[key] = checked
+        n = len(next(iter(values.values())))
+        if n > MAX_GRID_POINTS:
+            raise r.error("grid.points", f"has {n} points: must be at most {MAX_GRID_POINTS}")
+        return values, "points"
+    values = {}
+    for key, value in table.items():
+        values[key] = _axis(r, f"grid.{key}", value, key, units)
+    size = math.prod(len(v) for v in values.values())
     if size > MAX_GRID_POINTS:
-        raise r.error("grid", f"{len(amplitudes)} values of grid.{amp_key} x {len(frequencies)} "
-                      f"of grid.{freq_key} = {size} points: must be at most {MAX_GRID_POINTS}")
-    return amplitudes, frequencies
+        product = " x ".join(f"{len(v)}{' values' * (n == 0)} of grid.{k}"
+                             for n, (k, v) in enumerate(values.items()))
+        raise r.error("grid", f"{product} = {size} points: must be at most {MAX_GRID_POINTS}")
+    return values, "product"
+
+
+def _check_vibration_value(r, where, key, number, units, given):
+    if key == _GRID_KEYS[units][0] and not number >= 0:
+        raise r.error(where, "must be >= 0", given)
+    if key == _GRID_KEYS[units][1] and not number > 0:
+        raise r.error(where, "must be > 0", given)
+
+
+def _points_table(r: _Reader, value, base_dir: Path) -> dict:
+    """grid.points as {column: [values]}: a CSV file (relative to the config), a list of
+    tables (one per point) or a table of equal-length lists."""
+    if isinstance(value, str):
+        return _read_points_csv(r, base_dir / value, value)
+    if isinstance(value, list):
+        if not value or not all(isinstance(row, dict) for row in value):
+            raise r.error("grid.points", "must be a CSV file name, a non-empty list of tables "
+                          "(one per point) or a table of equal-length lists", value)
+        keys = list(value[0])
+        for i, row in enumerate(value):
+            if list(row) != keys:
+                raise r.error(f"grid.points[{i}]", f"has keys {sorted(row)}: every point "
+                              f"needs the keys of the first, {sorted(keys)}")
+        return {k: [row[k] for row in value] for k in keys}
+    if isinstance(value, dict):
+        lengths = {k: len(v) if isinstance(v, list) else -1 for k, v in value.items()}
+        if not value or -1 in lengths.values() or len(set(lengths.values())) != 1 or \
+                0 in lengths.values():
+            raise r.error("grid.points", "a table of points must hold non-empty lists of one "
+                          f"length per key, got lengths {lengths}")
+        return dict(value)
+    raise r.error("grid.points", "must be a CSV file name, a list of tables or a table of "
+                  "lists", value)
+
+
+def _read_points_csv(r: _Reader, path: Path, given: str) -> dict:
+    import csv
+    where = f"grid.points = {given!r}"
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except OSError as exc:
+        raise ConfigError(f"{r.source}: {where}: cannot read {path}: "
+                          f"{exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{r.source}: {where}: {path} is not UTF-8 text") from None
+    rows = [row for row in csv.reader(line for line in text.splitlines()
+                                      if line.strip() and not line.lstrip().startswith("#"))]
+    if len(rows) < 2:
+        raise ConfigError(f"{r.source}: {where}: {path} needs a header line of keys and at "
+                          "least one row of values")
+    header = [h.strip() for h in rows[0]]
+    if len(set(header)) != len(header):
+        raise ConfigError(f"{r.source}: {where}: {path}: a column name appears twice: {header}")
+    columns = {h: [] for h in header}
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ConfigError(f"{r.source}: {where}: {path} line {line}: {len(row)} values for "
+                              f"{len(header)} columns")
+        for h, cell in zip(header, row):
+            try:
+                columns[h].append(float(cell))
+            except ValueError:
+                raise ConfigError(f"{r.source}: {where}: {path} line {line}: {h} = "
+                                  f"{cell.strip()!r}: must be a number") from None
+    return columns
+
+
+def _substituted(table: dict, section: str, values: dict, sections: dict) -> dict:
+    """A copy of ``table`` with the swept keys of ``section`` set to ``values``."""
+    out = dict(table)
+    out.update({k: v for k, v in values.items() if sections[k] == section})
+    return out
+
+
+def _as_grid_error(exc: ConfigError, keys, point: str = "") -> ConfigError:
+    """A section's error about a swept key, said of the grid key."""
+    text = str(exc)
+    for key in keys:
+        for section in ("parameters", "protocol"):
+            text = text.replace(f"{section}.{key} ", f"grid.{key}{point} ")
+    return ConfigError(text)
+
+
+def _build_grid(r: _Reader, units: str, values: dict, kind: str, parameter_table: dict,
+                protocol_table: dict):
+    """The Grid, and the first combination's (units, params, rig, scales, protocol,
+    resolved parameters, resolved protocol)."""
+    sweepable = _sweepable(units)
+    amp_key, freq_key = _GRID_KEYS[units]
+    for key in values:
+        section = sweepable[key]
+        own = parameter_table if section == "parameters" else protocol_table
+        if section != "vibration" and key in own:
+            raise r.error(f"grid.{key}", f"is also given as {section}.{key}: a key is either "
+                          f"a value in [{section}] or an axis in [grid]; remove one")
+    swept = [k for k in values if sweepable[k] != "vibration"]
+
+    def resolve(point_values: dict, label: str = ""):
+        try:
+            p_table = _substituted(parameter_table, "parameters", point_values, sweepable)
+            _, params, rig, scales, res_p = _parameters(r, p_table)
+            t_table = _substituted(protocol_table, "protocol", point_values, sweepable)
+            protocol, res_t = _protocol(r, t_table, units, rig)
+        except ConfigError as exc:
+            raise _as_grid_error(exc, swept, label) from None
+        return Combo(params, protocol, scales, rig), res_p, res_t
+
+    if kind == "points":
+        n = len(values[amp_key])
+        combos, first = [], None
+        for i in range(n):
+            combo, res_p, res_t = resolve({k: values[k][i] for k in swept}, f"[{i}]")
+            combos.append(combo)
+            first = first or (res_p, res_t)
+        amplitude = np.array([_dimensionless_amplitude(values[amp_key][i], combos[i])
+                              for i in range(n)])
+        frequency = np.array([_dimensionless_frequency(values[freq_key][i], combos[i])
+                              for i in range(n)])
+        combo_source = None
+    else:
+        swept_values = [values[k] for k in swept]
+        shape = [len(v) for v in swept_values]
+        n_combos = math.prod(shape)
+        combos, first = [], None
+        keyed: dict = {}
+        source = np.empty(n_combos, np.int64)
+        for c, index in enumerate(np.ndindex(*shape)):
+            combo, res_p, res_t = resolve({k: vv[i] for k, vv, i in
+                                           zip(swept, swept_values, index)})
+            combos.append(combo)
+            first = first or (res_p, res_t)
+            source[c] = keyed.setdefault(combo.key(), c)
+        amplitude = np.array([[_dimensionless_amplitude(a, combo) for a in values[amp_key]]
+                              for combo in combos])
+        frequency = np.array([[_dimensionless_frequency(f, combo) for f in values[freq_key]]
+                              for combo in combos])
+        combo_source = source
+    for key, dimless, limit in ((amp_key, amplitude, MAX_AMPLITUDE),
+                                (freq_key, frequency, MAX_FREQUENCY)):
+        if not np.isfinite(dimless).all():
+            raise r.error(f"grid.{key}", "is too large: the dimensionless values overflow")
+        if dimless.max() > limit:
+            raise r.error(f"grid.{key}", f"reaches {dimless.max():.6g} in dimensionless units: "
+                          f"must be at most {limit:g}", float(dimless.max()))
+    if frequency.min() < MIN_FREQUENCY:
+        raise r.error(f"grid.{freq_key}", f"reaches {frequency.min():.6g} in dimensionless "
+                      f"units: must be at least {MIN_FREQUENCY:g}", float(frequency.min()))
+    axes = []
+    for key, vals in values.items():
+        quantity, axis_units, long_name = _axis_info(key, units)
+        axes.append(GridAxis(key, sweepable[key], quantity, tuple(float(v) for v in vals),
+                             axis_units, long_name))
+    if kind == "points":  # amplitude and frequency first, as in a product grid's usual order
+        axes.sort(key=lambda a: {"amplitude": 0, "frequency": 1}.get(a.quantity, 2))
+    grid = Grid(kind, tuple(axes), tuple(combos), amplitude, frequency, combo_source)
+    return grid, first
+
+
+def _dimensionless_amplitude(value: float, combo: Combo) -> float:
+    """X̃_b from the grid value: µm → m → / δ_r in a physical config."""
+    if combo.scales is None:
+        return float(value)
+    return _shift(value, -6) / combo.scales.indentation
+
+
+def _dimensionless_frequency(value: float, combo: Combo) -> float:
+    """f̃ = 2π f / ω_n from Hz in a physical config."""
+    if combo.rig is None:
+        return float(value)
+    return 2.0 * math.pi * value / combo.rig.natural_frequency
 
 
 def _options(r: _Reader, section: str, table: dict, cls):
@@ -451,22 +726,35 @@ def _apply_overrides(data: dict, overrides: Sequence[str]) -> list[str]:
     return done
 
 
-def config_from_dict(data: dict, source: str = "<dict>", overrides: Sequence[str] = ()) -> RunConfig:
+def config_from_dict(data: dict, source: str = "<dict>", overrides: Sequence[str] = (),
+                     base_dir=None) -> RunConfig:
     """Validate already-parsed config data (as from a TOML/YAML file) into a RunConfig.
 
-    ``data`` is not modified. Raises ConfigError for every problem.
+    ``data`` is not modified. ``base_dir`` is where relative file names of the config (a
+    ``grid.points`` CSV) are looked up [default: the current folder]. Raises ConfigError for
+    every problem.
     """
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: the top level must be a mapping of sections "
                           f"({', '.join(_REQUIRED_SECTIONS)}, ...), not {type(data).__name__}")
+    base = Path(base_dir) if base_dir is not None else Path(".")
     try:
         data = copy.deepcopy(data)
         r = _Reader(source, _apply_overrides(data, overrides))
         r.keys("", data, _SECTIONS, _REQUIRED_SECTIONS, kind="section")
         sections = {name: r.table(name, data.get(name)) for name in _SECTIONS}
-        units, params, rig, scales, resolved_parameters = _parameters(r, sections["parameters"])
-        protocol, resolved_protocol = _protocol(r, sections["protocol"], units, rig)
-        amplitudes, frequencies = _grid(r, sections["grid"], units)
+        parameter_table = sections["parameters"]
+        if "units" not in parameter_table:
+            raise r.error("parameters.units",
+                          "missing required key: 'dimensionless' or 'physical'")
+        units = r.choice("parameters.units", parameter_table["units"], UNITS)
+        values, kind = _grid_tables(r, sections["grid"], units, base)
+        grid, (resolved_parameters, resolved_protocol) = _build_grid(
+            r, units, values, kind, parameter_table, sections["protocol"])
+        for key, section in _sweepable(units).items():  # swept keys live in the grid only
+            if key in values:
+                {"parameters": resolved_parameters, "protocol": resolved_protocol,
+                 "vibration": {}}[section].pop(key, None)
         model, resolved_model = _options(r, "model", sections["model"], ModelOptions)
         resolved_model["kind"] = list(model.kind)
         study, resolved_study = _options(r, "study", sections["study"], StudyOptions)
@@ -479,33 +767,17 @@ def config_from_dict(data: dict, source: str = "<dict>", overrides: Sequence[str
                                                  ExecutionOptions)
     except RecursionError:
         raise ConfigError(f"{source}: the data is nested too deeply") from None
-    amp_key, freq_key = _GRID_KEYS[units]
+    resolved_grid = ({"points": {k: list(v) for k, v in values.items()}} if kind == "points"
+                     else {k: list(v) for k, v in values.items()})
     resolved = {"parameters": resolved_parameters, "protocol": resolved_protocol,
-                "grid": {amp_key: amplitudes, freq_key: frequencies},
-                "model": resolved_model, "study": resolved_study,
+                "grid": resolved_grid, "model": resolved_model, "study": resolved_study,
                 "solver": resolved_solver, "output": resolved_output,
                 "execution": resolved_execution}
-    physical = {}
-    if rig is not None:
-        physical = dict(rig=rig, scales=scales, amplitudes_physical=tuple(amplitudes),
-                        frequencies_physical=tuple(frequencies))
-        amplitudes = [_shift(a, -6) / scales.indentation for a in amplitudes]  # µm -> m -> X̃_b
-        frequencies = [2.0 * math.pi * f / rig.natural_frequency for f in frequencies]
-        for key, values in ((amp_key, amplitudes), (freq_key, frequencies)):
-            if not all(map(math.isfinite, values)):
-                raise r.error(f"grid.{key}", "is too large: the dimensionless values overflow")
-    for key, values, limit in ((amp_key, amplitudes, MAX_AMPLITUDE),
-                               (freq_key, frequencies, MAX_FREQUENCY)):
-        if max(values) > limit:
-            raise r.error(f"grid.{key}", f"reaches {max(values):.6g} in dimensionless units: "
-                          f"must be at most {limit:g}", max(values))
-    if min(frequencies) < MIN_FREQUENCY:
-        raise r.error(f"grid.{freq_key}", f"reaches {min(frequencies):.6g} in dimensionless "
-                      f"units: must be at least {MIN_FREQUENCY:g}", min(frequencies))
-    return RunConfig(source=source, units=units, params=params, protocol=protocol,
-                     amplitudes=tuple(amplitudes), frequencies=tuple(frequencies), solver=solver,
-                     output=output, execution=execution, model=model, study=study,
-                     resolved=resolved, **physical)
+    first = grid.combos[0]
+    return RunConfig(source=source, units=units, params=first.params, protocol=first.protocol,
+                     grid=grid, solver=solver, output=output, execution=execution, model=model,
+                     study=study, rig=first.rig, scales=first.scales, resolved=resolved,
+                     base_dir=str(base), canonical=json.dumps(resolved, sort_keys=True))
 
 
 def _read(path: Path, source: str):
@@ -548,7 +820,8 @@ def load_config(path, overrides: Sequence[str] = ()) -> RunConfig:
     ConfigError, with a one-line message naming the file, the key, the value and the fix.
     """
     source = str(path)
-    return config_from_dict(_read(Path(path), source), source, overrides)
+    return config_from_dict(_read(Path(path), source), source, overrides,
+                            base_dir=Path(path).parent)
 
 
 def resolved_json(cfg: RunConfig) -> str:

@@ -133,21 +133,26 @@ def json_values(values: dict) -> dict:
     return {k: _json_number(v) for k, v in values.items() if k != "status"}
 
 
-def json_row(amplitude: float, frequency: float, values: dict, result: PointResult,
-             physical_axes: tuple[float, float] | None = None) -> dict:
-    """The ``--json`` object of one grid point."""
-    row = {"amplitude": amplitude, "frequency": frequency}
-    if physical_axes is not None:
-        row["amplitude_um"], row["frequency_Hz"] = physical_axes
-    keys = ["pull_off", "pull_off_N", "pull_off_error", "enhancement", "abar_before_unload",
-            "abar_before_unload_mm", "t_detach", "wall_time", "n_steps", "n_fallbacks",
-            "periods_resolved",
-            "periods_skipped", "dwell_skipped"]
-    row.update({key: _json_number(values[key]) for key in keys if key in values})
-    row["status"] = Status(result.status).label
-    row["status_code"] = int(result.status)
-    row["message"] = result.message
-    row["method"] = result.method
+def json_row(amplitude: float, frequency: float, values: dict, status, message: str = "",
+             method: str = "", coordinates: dict | None = None) -> dict:
+    """The ``--json`` object of one stored point: its axes in the config's units
+    (``coordinates``), the dimensionless ``amplitude`` and ``frequency``, every per-point
+    variable of the file (null where not defined), the status as label and code, the message
+    and the method's name."""
+    row = dict(coordinates or {})
+    row["amplitude"], row["frequency"] = amplitude, frequency
+    for key, value in values.items():
+        if key in ("status", "method", "shared", "ill_conditioned"):
+            continue
+        row[key] = _json_number(value.item() if hasattr(value, "item") else value)
+    status = Status(int(status))
+    row["status"] = status.label
+    row["status_code"] = int(status)
+    row["message"] = message
+    row["method"] = method or _METHOD_NAMES_BY_CODE.get(int(values.get("method", 0) or 0), "")
     row["shared"] = bool(values.get("shared", 0))
     row["ill_conditioned"] = bool(values.get("ill_conditioned", 0))
     return row
+
+
+_METHOD_NAMES_BY_CODE = {code: name for name, code in METHOD_CODES.items()}

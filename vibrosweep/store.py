@@ -3,15 +3,19 @@
 Layout (netCDF-4 compatible, written with h5py only, so that
 ``xarray.open_dataset(path, engine="h5netcdf")`` opens it with named dimensions)::
 
-    /amplitude, /frequency        1-D dimension scales (the two axes) with units, long_name
-    /<extra coordinate>           optional 1-D variables along one axis (e.g. amplitude in µm),
-                                  listed in the ``coordinates`` attribute of every data variable
-    /<variable>                   2-D (amplitude, frequency); floats filled with NaN
+    /<axis>                       1-D dimension scales (one per grid dimension, in order)
+                                  with units, long_name
+    /<extra coordinate>           optional variables over some of the dimensions (e.g. the
+                                  dimensionless amplitude of a physical grid), listed in the
+                                  ``coordinates`` attribute of every data variable
+    /<variable>                   N-D over all dimensions; floats filled with NaN
                                   (``_FillValue`` = NaN), integers with 0 (no ``_FillValue``)
     /status                       int8, 0 = PENDING (not computed); written last for each point
-    /histories/a{i:03d}_f{j:03d}  optional time series of point (i, j) along its own
-                                  dimension scale ``sample``
-    global attributes             the caller's ``attrs`` plus ``fingerprint``
+    /histories/p{i}_{j}_…         optional time series of the point of index (i, j, …) along
+                                  its own dimension scale ``sample``; attributes
+                                  ``<axis>_index`` and ``<axis>`` say which point it is
+    global attributes             the caller's ``attrs`` plus ``fingerprint`` and
+                                  ``format_version`` (:data:`FORMAT_VERSION`)
 
 One writer: :meth:`ResultStore.open` takes an exclusive lock on a sidecar ``.<name>.lock``
 (:mod:`vibrosweep.locking`) before it creates or opens the file and holds it until
@@ -54,11 +58,21 @@ _TYPED_ATTRS = {"flag_values", "flag_masks", "valid_range", "valid_min", "valid_
 _RESERVED = {"_FillValue", "units", "long_name", "coordinates", "DIMENSION_LIST",
              "REFERENCE_LIST", "CLASS", "NAME"}
 HISTORIES = "histories"
+#: Version of the file layout this module writes. 1: (amplitude, frequency) dimensions of
+#: dimensionless values, histories named ``a{i:03d}_f{j:03d}``, no ``format_version``
+#: attribute; 2: one dimension per grid axis named after its config key, histories
+#: ``p{i}_{j}_…``. A file of another version is read (:mod:`vibrosweep.results`), not resumed.
+FORMAT_VERSION = 2
+
+
+def history_name(index: Sequence[int]) -> str:
+    """The name of the history group of the point of N-D index ``index``."""
+    return "p" + "_".join(str(int(i)) for i in index)
 
 
 @dataclass(frozen=True)
 class Variable:
-    """A 2-D result variable over (amplitude, frequency)."""
+    """A result variable over every dimension of the grid."""
 
     name: str
     dtype: str  # "f8" | "i8" | "i4" | "i1"
@@ -71,7 +85,7 @@ class Variable:
 class Axis:
     """One grid axis, stored as a dimension scale (a netCDF coordinate variable)."""
 
-    name: str  # "amplitude" / "frequency"
+    name: str  # the dimension's name, e.g. "amplitude_um"
     values: np.ndarray  # 1-D float64
     units: str
     long_name: str
@@ -193,6 +207,7 @@ class ResultStore:
         self._lock: OutputLock | None = None  # set by open(); released by close()
         self._reserve_fd: int | None = None  # a second descriptor, only to reserve space
         self._damaged = False
+        self._buffer: io.BytesIO | None = None  # the bytes of an in-memory store
 
     def group(self, name: str) -> "ResultStore":
         """The store of the model group ``name``: the same file, its own variables and
@@ -209,17 +224,17 @@ class ResultStore:
     @classmethod
     def open(cls, path, *, axes: Sequence[Axis], variables: Sequence[Variable], fingerprint: str,
              attrs: dict, overwrite: bool = False,
-             extra_coords: Sequence[tuple[str, str, np.ndarray, str, str]] = (),
+             extra_coords: Sequence[tuple] = (),
              groups: Mapping[str, Sequence[Variable]] = {},
              group_attrs: Mapping[str, dict] = {}) -> "ResultStore":
         """Create the file, or reopen it to resume a sweep.
 
         path : str or Path
             The HDF5 file. Its folder must exist.
-        axes : (Axis, Axis)
-            The dimensions (amplitude, frequency), in this order.
+        axes : sequence of Axis
+            The dimensions, in order (at least one).
         variables : sequence of Variable
-            The 2-D results; must include ``status`` (an integer variable, 0 = not computed).
+            The N-D results; must include ``status`` (an integer variable, 0 = not computed).
         fingerprint : str
             Identifies the config; a file written for another fingerprint is not resumed.
         attrs : dict
@@ -228,8 +243,10 @@ class ResultStore:
         overwrite : bool
             Replace whatever file is at ``path`` (a mismatched, corrupt or foreign one too)
             instead of resuming it.
-        extra_coords : sequence of (name, dim_name, values, units, long_name)
-            1-D coordinates along one axis, e.g. the physical amplitude in µm.
+        extra_coords : sequence of (name, dims, values, units, long_name)
+            Auxiliary coordinates over some of the dimensions (``dims``: a dimension name or a
+            tuple of them, ``values`` of their shape), e.g. the dimensionless amplitude of
+            a physical grid.
         groups : {name: sequence of Variable}
             Further sets of results on the same grid, each in its own netCDF group with its
             own copy of the axes, coordinates, ``status`` and histories (a companion model
@@ -247,7 +264,8 @@ class ResultStore:
         path = Path(path)
         axes = [Axis(a.name, np.asarray(a.values, dtype=np.float64), a.units, a.long_name,
                      dict(a.attrs)) for a in axes]
-        extra = [(n, d, np.asarray(v), u, ln) for n, d, v, u, ln in extra_coords]
+        extra = [(n, (d,) if isinstance(d, str) else tuple(d), np.asarray(v), u, ln)
+                 for n, d, v, u, ln in extra_coords]
         _validate_spec(axes, variables, extra)
         taken = {a.name for a in axes} | {v.name for v in variables} | {e[0] for e in extra}
         for name, group_vars in groups.items():
@@ -290,7 +308,8 @@ class ResultStore:
                 file.close()
                 raise
             return cls(path, file, axes, variables, groups)
-        all_attrs = {"Conventions": "CF-1.8", **attrs, "fingerprint": fingerprint}
+        all_attrs = {"Conventions": "CF-1.8", **attrs, "fingerprint": fingerprint,
+                     "format_version": FORMAT_VERSION}
         image = _layout_image(axes, variables, extra, all_attrs,
                               {name: (group_vars, {**group_attrs.get(name, {}),
                                                    "fingerprint": fingerprint})
@@ -311,17 +330,45 @@ class ResultStore:
             raise
         return cls(path, _open_existing(path), axes, variables, groups)
 
+    @classmethod
+    def in_memory(cls, *, axes: Sequence[Axis], variables: Sequence[Variable], fingerprint: str,
+                  attrs: dict, extra_coords: Sequence[tuple] = (),
+                  groups: Mapping[str, Sequence[Variable]] = {},
+                  group_attrs: Mapping[str, dict] = {}) -> "ResultStore":
+        """A store of the same layout held in memory only (nothing is written to disk):
+        :meth:`image` gives its bytes, which ``xarray.open_dataset`` reads like a file."""
+        axes = [Axis(a.name, np.asarray(a.values, dtype=np.float64), a.units, a.long_name,
+                     dict(a.attrs)) for a in axes]
+        extra = [(n, (d,) if isinstance(d, str) else tuple(d), np.asarray(v), u, ln)
+                 for n, d, v, u, ln in extra_coords]
+        _validate_spec(axes, variables, extra)
+        all_attrs = {"Conventions": "CF-1.8", **attrs, "fingerprint": fingerprint,
+                     "format_version": FORMAT_VERSION}
+        buffer = io.BytesIO(_layout_image(
+            axes, variables, extra, all_attrs,
+            {name: (group_vars, {**group_attrs.get(name, {}), "fingerprint": fingerprint})
+             for name, group_vars in groups.items()}))
+        store = cls(None, h5py.File(buffer, "r+"), axes, variables, groups)
+        store._buffer = buffer
+        return store
+
+    def image(self) -> bytes:
+        """The bytes of an in-memory store's file, as it is now."""
+        file = self._require_open()
+        file.flush()
+        return self._buffer.getvalue()
+
     # ---------------------------------------------------------------- writing
-    def write_point(self, i: int, j: int, values: Mapping[str, float | int],
+    def write_point(self, index: Sequence[int], values: Mapping[str, float | int],
                     history: Mapping[str, np.ndarray] | None = None,
                     history_attrs: Mapping[str, dict] | None = None) -> None:
-        """Store the results of grid point (i, j) and flush the file.
+        """Store the results of the grid point of N-D ``index`` and flush the file.
 
         values : {variable name: scalar}
             Must contain ``status``; a variable left out is (re)set to its fill value.
         history : {name: 1-D array}, optional
             Numeric time series of this point, all the same length, stored in the group
-            ``histories/a{i:03d}_f{j:03d}`` along the dimension ``sample``. It replaces an
+            ``histories/<history_name(index)>`` along the dimension ``sample``. It replaces an
             earlier history of the point; writing a point without one deletes it.
             ``history_attrs[name]`` gives its attributes (units, long_name).
 
@@ -329,30 +376,30 @@ class ResultStore:
         counts as done only once everything else of it is in the file, even if the process
         is killed in between.
         """
-        self.write_points([(i, j, values, history, history_attrs)])
+        self.write_points([(index, values, history, history_attrs)])
 
     def write_points(self, points) -> None:
         """Store several points at once, as :meth:`write_point` stores one.
 
-        points : sequence of (i, j, values, history, history_attrs), the arguments of
-            :meth:`write_point` (history and history_attrs may be None); each (i, j) once.
+        points : sequence of (index, values, history, history_attrs), the arguments of
+            :meth:`write_point` (history and history_attrs may be None); each index once.
 
-        Each variable is written once for the whole batch, as the slab of the grid that
-        holds its points (read, changed at those points, written back: the writer is the only
-        one, under the output's lock), then one flush, then the statuses, then a flush. A
-        point counts as done only once all of its batch is in the file. Measured: 6 ms per
-        point one by one (about 40 element writes and two flushes), a few tenths of that per
-        point in batches of 8 (``scripts/bench_scale.py``).
+        Each variable is written once per slab of the grid that holds nearby points of the
+        batch (read, changed at those points, written back: the writer is the only one,
+        under the output's lock), then one flush, then the statuses, then a flush. A point
+        counts as done only once all of its batch is in the file.
         """
         file = self._require_node()
         prepared = []
         seen = set()
-        for i, j, values, history, history_attrs in points:
-            if not (0 <= i < self.shape[0] and 0 <= j < self.shape[1]):
-                raise IndexError(f"point ({i}, {j}) is outside the grid of shape {self.shape}")
-            if (i, j) in seen:
-                raise ValueError(f"point ({i}, {j}) is twice in one batch")
-            seen.add((i, j))
+        for index, values, history, history_attrs in points:
+            index = tuple(int(i) for i in index)
+            if len(index) != len(self.shape) or not all(
+                    0 <= i < n for i, n in zip(index, self.shape)):
+                raise IndexError(f"point {index} is outside the grid of shape {self.shape}")
+            if index in seen:
+                raise ValueError(f"point {index} is twice in one batch")
+            seen.add(index)
             unknown = sorted(set(values) - set(self.variables))
             if unknown:
                 raise KeyError(f"unknown variables {unknown}; known: {sorted(self.variables)}")
@@ -360,16 +407,17 @@ class ResultStore:
                 raise ValueError("values must contain 'status' (the point would stay pending)")
             scalars = {name: _to_scalar(var, values.get(name))
                        for name, var in self.variables.items()}
-            prepared.append((i, j, scalars, history, history_attrs))
+            prepared.append((index, scalars, history, history_attrs))
         if not prepared:
             return
         root = self._owner or self  # a group's view reserves space in, and damages, the file
-        need = sum(_history_bytes(p[3]) for p in prepared if p[3])
+        need = sum(_history_bytes(p[2]) for p in prepared if p[2])
         if need:
             root._reserve(need)
         try:
             with _interrupts_deferred():
-                self._write_points(file, prepared)
+                for part in _slab_groups(prepared, self.shape):
+                    self._write_slab(file, part)
         except (OSError, RuntimeError):
             # HDF5 failed half-way through its own writes: its in-memory state may no longer
             # match the file, and closing or freeing its objects has been seen to crash the
@@ -377,23 +425,59 @@ class ResultStore:
             root._damaged = True
             raise
 
-    def _write_points(self, file, prepared) -> None:
+    def fill(self, box: Sequence[slice], values: Mapping[str, float | int]) -> None:
+        """Give every point of the hyper-rectangle ``box`` (one slice per dimension) the same
+        ``values`` (no histories): the copies of one computed point, in one write per variable.
+        Status last, as in :meth:`write_points`."""
+        file = self._require_node()
+        if "status" not in values:
+            raise ValueError("values must contain 'status' (the points would stay pending)")
+        unknown = sorted(set(values) - set(self.variables))
+        if unknown:
+            raise KeyError(f"unknown variables {unknown}; known: {sorted(self.variables)}")
+        box = tuple(box)
+        scalars = {name: _to_scalar(var, values.get(name)) for name, var in self.variables.items()}
+        root = self._owner or self
+        try:
+            with _interrupts_deferred():
+                status = file["status"]
+                if (status[box] != 0).any():
+                    status[box] = 0
+                    file.file.flush()
+                histories = file.get(HISTORIES)
+                if histories is not None and len(histories):  # stale ones of earlier runs
+                    for name in list(histories):
+                        index = _history_index(name)
+                        if index is not None and all(sl.start <= i < sl.stop
+                                                     for i, sl in zip(index, box)):
+                            del histories[name]
+                for name, value in scalars.items():
+                    if name != "status":
+                        file[name][box] = value
+                file.file.flush()
+                status[box] = scalars["status"]
+                file.file.flush()
+        except (OSError, RuntimeError):
+            root._damaged = True
+            raise
+
+    def _write_slab(self, file, prepared) -> None:
         if len(prepared) == 1:  # one element per variable: no slab to read back
             self._write_point(file, *prepared[0])
             return
-        rows = [p[0] for p in prepared]
-        cols = [p[1] for p in prepared]
-        box = (slice(min(rows), max(rows) + 1), slice(min(cols), max(cols) + 1))
-        at = (np.array(rows) - box[0].start, np.array(cols) - box[1].start)
+        indices = np.array([p[0] for p in prepared])
+        lo, hi = indices.min(axis=0), indices.max(axis=0) + 1
+        box = tuple(slice(int(a), int(b)) for a, b in zip(lo, hi))
+        at = tuple((indices - lo).T)
         status = file["status"][box]
         if (status[at] != 0).any():  # a rewrite: the points are not done while they change
             status[at] = 0
             file["status"][box] = status
             file.file.flush()
-        for i, j, _, history, history_attrs in prepared:
-            group = f"{HISTORIES}/a{i:03d}_f{j:03d}"
+        for index, _, history, history_attrs in prepared:
+            group = f"{HISTORIES}/{history_name(index)}"
             if history:
-                self._write_history(file, i, j, history, history_attrs or {})
+                self._write_history(file, index, history, history_attrs or {})
             elif group in file:
                 del file[group]  # a history of an earlier run of this point would be stale
         for name in self.variables:
@@ -401,30 +485,30 @@ class ResultStore:
                 continue
             dset = file[name]
             slab = dset[box]
-            slab[at] = [p[2][name] for p in prepared]
+            slab[at] = [p[1][name] for p in prepared]
             dset[box] = slab
         file.file.flush()  # everything else (raw data, the histories' metadata) reaches the OS
-        status[at] = [p[2]["status"] for p in prepared]
+        status[at] = [p[1]["status"] for p in prepared]
         file["status"][box] = status
         file.file.flush()
 
-    def _write_point(self, file, i, j, scalars, history, history_attrs) -> None:
-        if file["status"][i, j] != 0:  # a rewrite: the point is not done while it changes
-            file["status"][i, j] = 0
+    def _write_point(self, file, index, scalars, history, history_attrs) -> None:
+        if file["status"][index] != 0:  # a rewrite: the point is not done while it changes
+            file["status"][index] = 0
             file.file.flush()
-        group = f"{HISTORIES}/a{i:03d}_f{j:03d}"
+        group = f"{HISTORIES}/{history_name(index)}"
         if history:
-            self._write_history(file, i, j, history, history_attrs or {})
+            self._write_history(file, index, history, history_attrs or {})
         elif group in file:
             del file[group]  # a history of an earlier run of this point would be stale
         for name, value in scalars.items():
             if name != "status":
-                file[name][i, j] = value
+                file[name][index] = value
         file.file.flush()  # everything else (raw data, the history's metadata) reaches the OS
-        file["status"][i, j] = scalars["status"]
+        file["status"][index] = scalars["status"]
         file.file.flush()
 
-    def _write_history(self, file, i, j, history, history_attrs) -> None:
+    def _write_history(self, file, index, history, history_attrs) -> None:
         arrays = {name: np.asarray(a) for name, a in history.items()}
         lengths = {a.shape for a in arrays.values()}
         if len(lengths) != 1 or len(next(iter(lengths))) != 1:
@@ -436,13 +520,13 @@ class ResultStore:
         if "sample" in arrays:
             raise ValueError("'sample' is the history dimension and cannot be a history variable")
         parent = file.require_group(HISTORIES)
-        name = f"a{i:03d}_f{j:03d}"
+        name = history_name(index)
         if name in parent:
             del parent[name]  # HDF5 does not reclaim the space: rewrites grow the file
         group = parent.create_group(name)
         for k, axis in enumerate(self.axes):
-            group.attrs[f"{axis.name}_index"] = np.int64((i, j)[k])
-            group.attrs[axis.name] = np.float64(axis.values[(i, j)[k]])
+            group.attrs[f"{axis.name}_index"] = np.int64(index[k])
+            group.attrs[axis.name] = np.float64(axis.values[index[k]])
         n = next(iter(lengths))[0]
         sample = group.create_dataset("sample", data=np.arange(n, dtype=np.int64))
         sample.make_scale("sample")
@@ -458,19 +542,30 @@ class ResultStore:
 
     # ---------------------------------------------------------------- reading
     def done(self) -> np.ndarray:
-        """Bool array (n_amplitude, n_frequency): True where the point is computed (status != 0)."""
+        """Bool array of the grid's shape: True where the point is computed (status != 0)."""
         return self._require_node()["status"][()] != 0
+
+    def read_variable(self, name: str) -> np.ndarray:
+        """One variable (or coordinate) whole."""
+        return self._require_node()[name][()]
+
+    def read_points(self, indices: Sequence[Sequence[int]]) -> list[dict]:
+        """{variable: value} of each point of ``indices`` (N-D index tuples), one read per
+        variable and point (for the few points a resume copies from)."""
+        node = self._require_node()
+        return [{name: node[name][tuple(index)].item() for name in self.variables}
+                for index in indices]
 
     def read(self) -> dict:
         """{name: array} of the axes, the extra coordinates and every variable."""
         file = self._require_node()
         return {name: dset[()] for name, dset in file.items() if isinstance(dset, h5py.Dataset)}
 
-    def read_history(self, i: int, j: int) -> dict:
-        """{name: 1-D array} of the history of point (i, j); KeyError if it has none."""
-        group = self._require_node().get(f"{HISTORIES}/a{i:03d}_f{j:03d}")
+    def read_history(self, index: Sequence[int]) -> dict:
+        """{name: 1-D array} of the history of the point of ``index``; KeyError if it has none."""
+        group = self._require_node().get(f"{HISTORIES}/{history_name(index)}")
         if group is None:
-            raise KeyError(f"{self.path}: point ({i}, {j}) has no history")
+            raise KeyError(f"{self.path}: point {tuple(index)} has no history")
         return {name: dset[()] for name, dset in group.items() if name != "sample"}
 
     @property
@@ -522,6 +617,8 @@ class ResultStore:
         fill the disk in between).
         """
         file = self._require_open()
+        if self.path is None:  # in memory: nothing to reserve on disk
+            return
         end = file.id.get_filesize()  # HDF5's end of allocation, not our reservation
         start = max(0, end - 16 * 1024)  # holes HDF5 may have left just below it
         try:
@@ -599,6 +696,37 @@ def _interrupts_deferred():
                 signal.raise_signal(signum)  # the default action, now that it is back
 
 
+def _history_index(name: str) -> tuple[int, ...] | None:
+    """The index a history group name of :func:`history_name` stands for, else None."""
+    if not name.startswith("p"):
+        return None
+    try:
+        return tuple(int(part) for part in name[1:].split("_"))
+    except ValueError:
+        return None
+
+
+#: A batch's points share one slab read and write when their bounding box holds at most
+#: this many times as many grid points as the batch (else it is split).
+_SLAB_SLACK = 16
+
+
+def _slab_groups(prepared, shape) -> list[list]:
+    """Split a batch into groups whose bounding boxes are small (at most
+    :data:`_SLAB_SLACK` × their size + 64 points): a slab per group is read and written."""
+    if len(prepared) <= 1:
+        return [prepared] if prepared else []
+    indices = np.array([p[0] for p in prepared])
+    lo, hi = indices.min(axis=0), indices.max(axis=0) + 1
+    if int(np.prod(hi - lo)) <= _SLAB_SLACK * len(prepared) + 64:
+        return [prepared]
+    d = int(np.argmax(hi - lo))
+    middle = lo[d] + (hi[d] - lo[d]) // 2
+    left = [p for p in prepared if p[0][d] < middle]
+    right = [p for p in prepared if p[0][d] >= middle]
+    return _slab_groups(left, shape) + _slab_groups(right, shape)
+
+
 def _fill_value(dtype: str):
     return np.nan if dtype.startswith("f") else 0
 
@@ -619,8 +747,8 @@ def _to_scalar(var: Variable, value):
 
 def _validate_spec(axes, variables, extra) -> None:
     """Programming errors in what the caller asks for: ValueError."""
-    if len(axes) != 2:
-        raise ValueError(f"need exactly two axes (amplitude, frequency), got {len(axes)}")
+    if len(axes) < 1:
+        raise ValueError("need at least one axis")
     names = [a.name for a in axes] + [v.name for v in variables] + [e[0] for e in extra]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates or HISTORIES in names:
@@ -637,10 +765,11 @@ def _validate_spec(axes, variables, extra) -> None:
     if not any(v.name == "status" and v.dtype.startswith("i") for v in variables):
         raise ValueError("variables must include an integer 'status' variable")
     sizes = {a.name: a.values.size for a in axes}
-    for name, dim, values, _, _ in extra:
-        if dim not in sizes or values.shape != (sizes[dim],):
-            raise ValueError(f"extra coordinate {name}: must be 1-D along one of {list(sizes)} "
-                             f"with its length, got dim {dim!r} and shape {values.shape}")
+    for name, dims, values, _, _ in extra:
+        if not all(d in sizes for d in dims) or values.shape != tuple(sizes[d] for d in dims):
+            raise ValueError(f"extra coordinate {name}: must lie along dimensions of "
+                             f"{list(sizes)} with their lengths, got dims {dims!r} and shape "
+                             f"{values.shape}")
 
 
 def _create_layout(file: h5py.File, axes, variables, extra, attrs) -> None:
@@ -653,9 +782,10 @@ def _create_layout(file: h5py.File, axes, variables, extra, attrs) -> None:
         for key, value in {**axis.attrs, "units": axis.units, "long_name": axis.long_name}.items():
             dset.attrs[key] = _encode_attr(key, value)
         scales[axis.name] = dset
-    for name, dim, values, units, long_name in extra:
+    for name, dims, values, units, long_name in extra:
         dset = file.create_dataset(name, data=values)
-        dset.dims[0].attach_scale(scales[dim])
+        for k, dim in enumerate(dims):
+            dset.dims[k].attach_scale(scales[dim])
         dset.attrs["units"] = units
         dset.attrs["long_name"] = long_name
     file.create_group(HISTORIES)  # now, so that adding a history never changes the root
@@ -791,6 +921,13 @@ def _check_existing(path: Path, file: h5py.File, axes, variables, extra, fingerp
         raise StoreMismatch(f"{path}: was written for a different config (fingerprint "
                             f"{str(old)[:16]} != {fingerprint[:16]}); overwrite it or choose "
                             "another output file")
+    version = _decode_attr(file.attrs.get("format_version", 1))
+    if version != FORMAT_VERSION:
+        raise StoreMismatch(f"{path}: is a result file of format version {version}, written by "
+                            f"vibrosweep {_decode_attr(file.attrs.get('vibrosweep_version', '?'))}; "
+                            f"this version writes format {FORMAT_VERSION} and cannot resume it "
+                            "(vibrosweep.open_result still reads it): overwrite it or choose "
+                            "another output file")
     shape = tuple(axis.values.size for axis in axes)
     expected = [(a.name, (a.values.size,), "f8") for a in axes]
     expected += [(name, values.shape, None) for name, _, values, _, _ in extra]
@@ -818,6 +955,16 @@ def _check_existing(path: Path, file: h5py.File, axes, variables, extra, fingerp
                                    "it away or overwrite it")
 
 
+def _dimension_names(node: h5py.Group) -> list[str]:
+    """The dimensions of the ``status`` variable of ``node``, in order."""
+    status = node["status"]
+    names = []
+    for dim in status.dims:
+        scales = list(dim.keys())
+        names.append(scales[0] if scales else dim.label)
+    return [n.rsplit("/", 1)[-1] for n in names]
+
+
 def read_summary(path) -> dict:
     """What a result file holds, read-only: its global attributes, the grid axes, the status
     (and each model group's, in ``group_status``) and ill-conditioned flags. StoreCorrupt when it is not a vibrosweep result file."""
@@ -832,10 +979,10 @@ def read_summary(path) -> dict:
             if "fingerprint" not in attrs or "status" not in file:
                 raise StoreCorrupt(f"{path}: is not a vibrosweep result file (no fingerprint "
                                    "or status)")
-            axes = {name: file[name][()] for name in ("amplitude", "frequency")
-                    if name in file}
-            extra = {name: file[name][()] for name in ("amplitude_um", "frequency_Hz")
-                     if name in file}
+            dims = _dimension_names(file)
+            axes = {name: file[name][()] for name in dims}
+            coordinates = str(_decode_attr(file["status"].attrs.get("coordinates", "")))
+            extra = {name: file[name][()] for name in coordinates.split() if name in file}
             status = file["status"][()]
             group_status = {name: node["status"][()] for name, node in file.items()
                             if isinstance(node, h5py.Group) and "model_kind" in node.attrs
@@ -843,6 +990,6 @@ def read_summary(path) -> dict:
             ill = file["ill_conditioned"][()] if "ill_conditioned" in file else None
     except OSError as exc:
         raise StoreCorrupt(f"{path}: cannot be read ({_one_line(exc)})") from None
-    return {"attrs": attrs, "axes": axes, "physical_axes": extra, "status": status,
+    return {"attrs": attrs, "axes": axes, "coordinates": extra, "status": status,
             "group_status": group_status,
             "ill_conditioned": ill}

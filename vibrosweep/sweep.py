@@ -31,6 +31,7 @@ from typing import Callable, Iterable, Iterator, Mapping, Sequence
 import numpy as np
 from joblib import Parallel, delayed, parallel_config
 
+from .errors import BackendError  # noqa: F401 (raised here, documented there)
 from .models import ModelSpec, PointOutcome, evaluate_point
 from .options import BACKENDS, DEFAULT_JOBS, ExecutionOptions, StudyOptions  # noqa: F401
 from .parameters import DimensionlessParameters, Protocol, Scales, Vibration
@@ -47,10 +48,6 @@ WATCHDOG_INTERVAL = 0.5
 #: Whether this process runs a parent watchdog already (:func:`watch_parent`). The only
 #: mutable module state; per process, set once in a worker, never in the sweep's process.
 _watchdog_started = False
-
-
-class BackendError(RuntimeError):
-    """The execution backend cannot be used (not installed, scheduler unreachable)."""
 
 
 @contextmanager
@@ -245,13 +242,23 @@ def _run_outcome_chunk(chunk: Sequence[Task], specs, params, protocol, options, 
                                   history, scales, study)) for task in chunk]
 
 
-def chunked(tasks: Sequence[Task], jobs: int) -> list[list[Task]]:
-    """Split tasks into chunks: about four per worker, at most 8 points each, so that results
+def chunk_size(n_tasks: int, jobs: int) -> int:
+    """Points per chunk: about four chunks per worker, at most 8 points each, so that results
     arrive (and are stored) steadily while per-call overhead stays small."""
-    if not tasks:
-        return []
-    size = max(1, min(8, math.ceil(len(tasks) / (4 * max(1, jobs)))))
-    return [list(tasks[s:s + size]) for s in range(0, len(tasks), size)]
+    return max(1, min(8, math.ceil(n_tasks / (4 * max(1, jobs)))))
+
+
+def chunked(tasks: Sequence, jobs: int) -> list[list]:
+    """Split tasks into chunks of :func:`chunk_size` (a list of lists)."""
+    return list(iter_chunks(tasks, jobs))
+
+
+def iter_chunks(tasks: Sequence, jobs: int, size: int | None = None) -> Iterator[list]:
+    """The chunks of :func:`chunked`, made one at a time (``tasks`` may be a lazy sequence
+    whose slices build the tasks: a 10^6-point grid is never held as task objects)."""
+    size = size or chunk_size(len(tasks), jobs)
+    for start in range(0, len(tasks), size):
+        yield list(tasks[start:start + size])
 
 
 def _iterate(run_chunk: Callable, args: tuple, tasks: Sequence[Task], jobs: int,
@@ -260,21 +267,22 @@ def _iterate(run_chunk: Callable, args: tuple, tasks: Sequence[Task], jobs: int,
         yield from chunk_results
 
 
-def _iterate_chunks(run_chunk: Callable, args: tuple, tasks: Sequence[Task], jobs: int,
-                    needs_kernel: bool) -> Iterator[list]:
+def _iterate_chunks(run_chunk: Callable, args: tuple, tasks: Sequence, jobs: int,
+                    needs_kernel: bool, size: int | None = None) -> Iterator[list]:
     """The results of ``run_chunk`` on each chunk of ``tasks``, a list per chunk, as chunks
-    finish."""
-    chunks = chunked(tasks, jobs)
-    if not chunks:
+    finish. Chunks are made as joblib dispatches them."""
+    if not len(tasks):
         return
+    size = size or chunk_size(len(tasks), jobs)
+    n_chunks = math.ceil(len(tasks) / size)
     if needs_kernel:
         compile_kernel()
-    if jobs == 1 or len(chunks) == 1:
-        for chunk in chunks:
+    if jobs == 1 or n_chunks == 1:
+        for chunk in iter_chunks(tasks, jobs, size):
             yield run_chunk(chunk, *args)
         return
-    calls = [delayed(run_chunk)(c, *args) for c in chunks]
-    jobs = min(jobs, len(chunks))  # no idle workers to start
+    calls = (delayed(run_chunk)(c, *args) for c in iter_chunks(tasks, jobs, size))
+    jobs = min(jobs, n_chunks)  # no idle workers to start
     backend = _worker_backend()
     chosen = {"backend": backend} if backend is not None else {}
     try:
@@ -282,14 +290,45 @@ def _iterate_chunks(run_chunk: Callable, args: tuple, tasks: Sequence[Task], job
     except ValueError:  # a backend that cannot return generators
         out = Parallel(n_jobs=jobs, **chosen)(calls)
     try:
-        yield from out
+        for item in out:  # not ``yield from``: that would close ``out`` before the filter below
+            yield item
     finally:  # closed early (the caller failed): joblib aborts the chunks still queued
         close = getattr(out, "close", None)
         if close is not None:
             with warnings.catch_warnings():  # "N tasks ... have been cancelled": intended
-                warnings.filterwarnings("ignore", "[0-9]+ tasks which were still being",
-                                        UserWarning)
+                warnings.filterwarnings("ignore", "[0-9]+ tasks (which were still being|have "
+                                        "been successfully executed)", UserWarning)
                 close()
+
+
+@dataclass(frozen=True)
+class PointTask:
+    """One point of one model of an N-D grid: its flat (C-order) index, its N-D index and
+    its scene (:class:`vibrosweep.grid.Scene`)."""
+
+    model: str
+    flat: int
+    index: tuple[int, ...]
+    scene: object
+
+
+def _run_point_chunk(chunk: Sequence[PointTask], specs, options, history, study):
+    return [(task, evaluate_point(specs[task.model], task.scene.params, task.scene.protocol,
+                                  task.scene.vibration, options, history, task.scene.scales,
+                                  study)) for task in chunk]
+
+
+def iter_point_chunks(tasks: Sequence[PointTask], specs: Mapping[str, ModelSpec],
+                      options: SolverOptions, history: HistoryOptions,
+                      study: StudyOptions = StudyOptions(), jobs: int = DEFAULT_JOBS,
+                      needs_kernel: bool = True,
+                      size: int | None = None) -> Iterator[list[tuple[PointTask, PointOutcome]]]:
+    """Evaluate ``tasks`` (any models of ``specs``, each with its own scene) and yield the
+    ``(task, outcome)`` pairs of each chunk as chunks finish. ``jobs = 1`` runs in this
+    process; otherwise joblib's active backend (loky, or Dask under ``execution_backend``)
+    runs the chunks. ``needs_kernel``: compile the numba kernel here first."""
+    yield from _iterate_chunks(_run_point_chunk, (specs, options, history, study), tasks, jobs,
+                               needs_kernel, size)
 
 
 def iter_results(tasks: Sequence[Task], params: DimensionlessParameters, protocol: Protocol,

@@ -61,7 +61,7 @@ def test_resume_keeps_earlier_points(tmp_path):
     with open_store(path) as store:
         assert not store.done().any()
         for i, j in first:
-            store.write_point(i, j, point_values(i, j))
+            store.write_point((i, j), point_values(i, j))
     with open_store(path) as store:
         expected = np.zeros((3, 4), bool)
         for i, j in first:
@@ -72,7 +72,7 @@ def test_resume_keeps_earlier_points(tmp_path):
             assert data["pull_off"][i, j] == point_values(i, j)["pull_off"]
             assert data["n_steps"][i, j] == point_values(i, j)["n_steps"]
         for i, j in zip(*np.nonzero(~store.done())):
-            store.write_point(i, j, point_values(i, j))
+            store.write_point((i, j), point_values(i, j))
         assert store.done().all()
     with open_store(path) as store:
         data = store.read()
@@ -85,8 +85,8 @@ def test_resume_keeps_earlier_points(tmp_path):
 def test_xarray_opens_root_without_warnings(tmp_path):
     path = tmp_path / "out.h5"
     with open_store(path) as store:
-        store.write_point(1, 2, point_values(1, 2))
-        store.write_point(0, 3, {"status": Status.SOLVER_FAILURE, "n_steps": 5})
+        store.write_point((1, 2), point_values(1, 2))
+        store.write_point((0, 3), {"status": Status.SOLVER_FAILURE, "n_steps": 5})
     ds = open_xarray(path)
     assert ds["pull_off"].dims == ("amplitude", "frequency")
     assert set(ds.sizes) == {"amplitude", "frequency"}
@@ -125,34 +125,34 @@ def test_history_group_opens_with_xarray(tmp_path):
     path = tmp_path / "out.h5"
     t = np.linspace(0.0, 10.0, 11)
     with open_store(path) as store:
-        store.write_point(0, 1, point_values(0, 1), history={"time": t, "force": np.sin(t)},
+        store.write_point((0, 1), point_values(0, 1), history={"time": t, "force": np.sin(t)},
                           history_attrs={"time": {"units": "1", "long_name": "time"},
                                          "force": {"units": "1", "long_name": "contact force"}})
         # rewriting replaces the group, also with another length
-        store.write_point(0, 2, point_values(0, 2), history={"time": t, "force": t})
-        store.write_point(0, 2, point_values(0, 2), history={"time": t[:4], "force": -t[:4]},
+        store.write_point((0, 2), point_values(0, 2), history={"time": t, "force": t})
+        store.write_point((0, 2), point_values(0, 2), history={"time": t[:4], "force": -t[:4]},
                           history_attrs={"force": {"units": "1", "long_name": "contact force"}})
-        assert set(store.read_history(0, 1)) == {"time", "force"}
+        assert set(store.read_history((0, 1))) == {"time", "force"}
         with pytest.raises(KeyError):
-            store.read_history(2, 2)
-        store.write_point(1, 1, point_values(1, 1), history={"time": t})
-        store.write_point(1, 1, {"status": Status.TIME_LIMIT})  # rewrite: stale parts go
+            store.read_history((2, 2))
+        store.write_point((1, 1), point_values(1, 1), history={"time": t})
+        store.write_point((1, 1), {"status": Status.TIME_LIMIT})  # rewrite: stale parts go
         with pytest.raises(KeyError):
-            store.read_history(1, 1)
+            store.read_history((1, 1))
         assert np.isnan(store.read()["pull_off"][1, 1])
         with pytest.raises(ValueError, match="one length"):
-            store.write_point(2, 2, point_values(2, 2), history={"time": t, "force": t[:3]})
+            store.write_point((2, 2), point_values(2, 2), history={"time": t, "force": t[:3]})
         with pytest.raises(ValueError, match="numeric"):
-            store.write_point(2, 2, point_values(2, 2), history={"label": ["a", "b"]})
+            store.write_point((2, 2), point_values(2, 2), history={"label": ["a", "b"]})
         assert not store.done()[2, 2]
-    hist = open_xarray(path, group="histories/a000_f001")
+    hist = open_xarray(path, group="histories/p0_1")
     assert hist["force"].dims == ("sample",)
     np.testing.assert_allclose(hist["force"].values, np.sin(t))
     np.testing.assert_allclose(hist["time"].values, t)
     assert hist["force"].attrs["units"] == "1"
     assert hist["time"].attrs["long_name"] == "time"
     assert hist.attrs["frequency"] == 25.0
-    hist2 = open_xarray(path, group="histories/a000_f002")
+    hist2 = open_xarray(path, group="histories/p0_2")
     np.testing.assert_allclose(hist2["force"].values, -t[:4])
     assert hist2.sizes["sample"] == 4
     root = open_xarray(path)  # the histories group does not disturb the root
@@ -162,7 +162,7 @@ def test_history_group_opens_with_xarray(tmp_path):
 def test_other_fingerprint_is_mismatch_and_overwrite_recreates(tmp_path):
     path = tmp_path / "out.h5"
     with open_store(path) as store:
-        store.write_point(0, 0, point_values(0, 0))
+        store.write_point((0, 0), point_values(0, 0))
     with pytest.raises(StoreMismatch, match="different config"):
         open_store(path, fingerprint="fp-2")
     with open_store(path, fingerprint="fp-2", overwrite=True) as store:
@@ -227,15 +227,15 @@ def test_no_temporary_file_left(tmp_path):
 def test_write_point_checks_its_input(tmp_path):
     with open_store(tmp_path / "out.h5") as store:
         with pytest.raises(KeyError, match="unknown"):
-            store.write_point(0, 0, {"status": 1, "pulloff": 1.0})
+            store.write_point((0, 0), {"status": 1, "pulloff": 1.0})
         with pytest.raises(ValueError, match="status"):
-            store.write_point(0, 0, {"pull_off": 1.0})
+            store.write_point((0, 0), {"pull_off": 1.0})
         with pytest.raises(ValueError, match="integer"):
-            store.write_point(0, 0, {"status": 1, "n_steps": 1.5})
+            store.write_point((0, 0), {"status": 1, "n_steps": 1.5})
         with pytest.raises(ValueError, match="range"):
-            store.write_point(0, 0, {"status": 300})
+            store.write_point((0, 0), {"status": 300})
         with pytest.raises(IndexError):
-            store.write_point(3, 0, {"status": 1})
+            store.write_point((3, 0), {"status": 1})
         assert not store.done().any()
 
 
@@ -258,7 +258,7 @@ for n, (i, j) in enumerate(points):
     if n == k and k >= 0:
         print("ready", flush=True)
         time.sleep(60)
-    store.write_point(i, j, point_values(i, j), history={{"x": [float(n)] * 50}})
+    store.write_point((i, j), point_values(i, j), history={{"x": [float(n)] * 50}})
     print(n, flush=True)
     if k < 0 and n == len(points) - 1:
         time.sleep(60)
@@ -278,7 +278,7 @@ def check_consistent(path):
         for i, j in zip(*np.nonzero(done)):
             assert data["pull_off"][i, j] == point_values(i, j)["pull_off"]
             assert data["n_steps"][i, j] == point_values(i, j)["n_steps"]
-            assert len(store.read_history(i, j)["x"]) == 50
+            assert len(store.read_history((i, j))["x"]) == 50
         return done
 
 
@@ -384,15 +384,15 @@ def test_a_ctrl_c_during_a_point_write_waits_for_the_write(tmp_path):
     import vibrosweep.store as store_module
 
     with open_store(tmp_path / "out.h5") as store:
-        original = store._write_points
+        original = store._write_slab
 
         def interrupted_write(*args, **kwargs):
             os.kill(os.getpid(), signal.SIGINT)  # delivered now, mid-write
             original(*args, **kwargs)
 
-        store._write_points = interrupted_write
+        store._write_slab = interrupted_write
         with pytest.raises(KeyboardInterrupt):
-            store.write_point(1, 2, point_values(1, 2))
+            store.write_point((1, 2), point_values(1, 2))
         data = store.read()
         assert data["status"][1, 2] == point_values(1, 2)["status"]
         assert data["pull_off"][1, 2] == point_values(1, 2)["pull_off"]
@@ -406,11 +406,11 @@ def test_a_batch_of_points_is_stored_as_its_points_one_by_one(tmp_path):
     that rewrites a done point replaces it."""
     batch = [(0, 2), (0, 3), (1, 0), (1, 1)]
     with open_store(tmp_path / "batch.h5") as store:
-        store.write_points([(i, j, point_values(i, j), None, None) for i, j in batch])
+        store.write_points([((i, j), point_values(i, j), None, None) for i, j in batch])
         together = store.read()
     with open_store(tmp_path / "single.h5") as store:
         for i, j in batch:
-            store.write_point(i, j, point_values(i, j))
+            store.write_point((i, j), point_values(i, j))
         single = store.read()
     for name in ("pull_off", "n_steps", "status"):
         np.testing.assert_array_equal(together[name], single[name])
@@ -418,10 +418,10 @@ def test_a_batch_of_points_is_stored_as_its_points_one_by_one(tmp_path):
     assert (together["status"] != 0).sum() == 4
     with open_store(tmp_path / "batch.h5") as store:
         again = {**point_values(0, 3), "pull_off": -1.0}
-        store.write_points([(0, 3, again, None, None), (2, 3, point_values(2, 3), None, None)])
+        store.write_points([((0, 3), again, None, None), ((2, 3), point_values(2, 3), None, None)])
         data = store.read()
     assert data["pull_off"][0, 3] == -1.0 and data["pull_off"][2, 3] == point_values(2, 3)["pull_off"]
     assert data["pull_off"][0, 2] == point_values(0, 2)["pull_off"]
     with pytest.raises(ValueError, match="twice"):
         with open_store(tmp_path / "batch.h5") as store:
-            store.write_points([(0, 0, point_values(0, 0), None, None)] * 2)
+            store.write_points([((0, 0), point_values(0, 0), None, None)] * 2)

@@ -19,11 +19,13 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import SHARED
 from vibrosweep.parameters import (PRESETS, REFERENCE_RIG_RELAXED_MODULUS, reference_scales,
                                    to_dimensionless)
 
 ROOT = Path(__file__).resolve().parents[2]
+#: The shared folder beside the repository, as in tests/conftest.py (not imported: `pytest`
+#: run as a command does not put the repository on sys.path).
+SHARED = ROOT.parent / "shared"
 MODEL_DOC = ROOT / "docs" / "model.md"
 CONTRACT = SHARED / "spec" / "MODEL.md"
 README = ROOT / "README.md"

@@ -916,17 +916,17 @@ def _check_existing(path: Path, file: h5py.File, axes, variables, extra, fingerp
     if "fingerprint" not in file.attrs:
         raise StoreCorrupt(f"{path}: is HDF5 but not a vibrosweep result file (no 'fingerprint' "
                            "attribute); move it away or overwrite it")
-    old = _decode_attr(file.attrs["fingerprint"])
-    if old != fingerprint:
-        raise StoreMismatch(f"{path}: was written for a different config (fingerprint "
-                            f"{str(old)[:16]} != {fingerprint[:16]}); overwrite it or choose "
-                            "another output file")
     version = _decode_attr(file.attrs.get("format_version", 1))
     if version != FORMAT_VERSION:
         raise StoreMismatch(f"{path}: is a result file of format version {version}, written by "
                             f"vibrosweep {_decode_attr(file.attrs.get('vibrosweep_version', '?'))}; "
                             f"this version writes format {FORMAT_VERSION} and cannot resume it "
                             "(vibrosweep.open_result still reads it): overwrite it or choose "
+                            "another output file")
+    old = _decode_attr(file.attrs["fingerprint"])
+    if old != fingerprint:
+        raise StoreMismatch(f"{path}: was written for a different config (fingerprint "
+                            f"{str(old)[:16]} != {fingerprint[:16]}); overwrite it or choose "
                             "another output file")
     shape = tuple(axis.values.size for axis in axes)
     expected = [(a.name, (a.values.size,), "f8") for a in axes]

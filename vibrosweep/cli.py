@@ -88,6 +88,11 @@ def main():
     """Pull-off maps of vibration-enhanced soft adhesive contacts (vibroadhesion)."""
 
 
+def entry() -> None:
+    """The console script: :func:`main` in a process that ends with the command."""
+    main(obj={"process_exits": True})
+
+
 @main.command()
 @click.argument("config", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -151,10 +156,22 @@ def run(config, output, jobs, backend, scheduler, overrides, as_json, quiet, ove
         stop_workers()  # a failed or interrupted run: its loky workers go now
         backend_context.__exit__(None, None, None)
         raise
-    # every point is stored: a Ctrl-C from here on changes nothing (exit as if done)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    stop_workers()
-    backend_context.__exit__(None, None, None)
+    # every point is stored: a Ctrl-C from here on changes nothing (exit as if done); in a
+    # process that ends with the command (the console script) it stays ignored through the
+    # interpreter's shutdown, where loky's exit handler would print a traceback
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        stop_workers()
+        backend_context.__exit__(None, None, None)
+        _report_end(summary, output, quiet, fail_on)
+    finally:
+        ctx = click.get_current_context()
+        if not (ctx.obj or {}).get("process_exits"):
+            signal.signal(signal.SIGINT, previous)
+
+
+def _report_end(summary, output, quiet, fail_on) -> None:
+    """The summary lines and the --fail-on verdict (exit code 1)."""
     from .runner import run_summary_lines
     for line in run_summary_lines(summary, str(output)):
         _echo_err(line, quiet)
@@ -248,7 +265,6 @@ def _run(cfg, output, overwrite, n_jobs, as_json, quiet):
     except RunInterrupted as exc:
         progress.close()
         if exc.stored is not None and exc.stored == exc.total:
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
             return _summary_of_file(cfg, output)
         click.echo(str(exc), err=True)
         sys.exit(130)
@@ -315,8 +331,8 @@ def _print_dry_run(cfg, summary: dict, as_json: bool) -> None:
                        + ", ".join(f"{v:.6g}" for v in summary["grid"][key][:12]))
     click.echo(f"study {cfg.study.kind}, models {', '.join(summary['models'])}")
     shape = " x ".join(map(str, summary["shape"]))
-    click.echo(f"{summary['points']} grid points ({shape}), {summary['runs']} runs "
-               f"(method {cfg.solver.method}, rtol {cfg.solver.rtol:g}), "
+    click.echo(f"{summary['points']} grid points, {summary['runs']} runs ({shape}; "
+               f"method {cfg.solver.method}, rtol {cfg.solver.rtol:g}), "
                f"backend {summary['execution']['backend']} with "
                f"{summary['execution']['jobs']} worker(s)")
 
@@ -396,3 +412,7 @@ def _print_stored_rows(result) -> None:
         raise BadInput(str(exc)) from None
     except BrokenPipeError:
         _pipe_closed()
+
+
+if __name__ == "__main__":  # python -m vibrosweep.cli
+    entry()

@@ -28,7 +28,7 @@ from .models import ModelSpec, model_specs
 from .output import json_row, variable_attrs
 from .parameters import default_end_time
 from .status import STATUS_MEANING, Status
-from .store import Axis, ResultStore, StoreError, Variable
+from .store import Axis, ResultStore, StoreCorrupt, StoreError, Variable
 
 #: Statuses of a numerical failure: the numbers are missing for a numerical reason.
 FAILED = (Status.SOLVER_FAILURE, Status.WALL_TIME_LIMIT, Status.STEP_LIMIT)
@@ -243,8 +243,10 @@ def open_store(cfg: RunConfig, output, overwrite: bool = False) -> ResultStore:
     try:
         return ResultStore.open(output, overwrite=overwrite, **layout)
     except StoreError as exc:
-        raise OutputError(f"{exc} (use --overwrite to replace it, or -o for another "
-                          "file)" if "overwrite" not in str(exc) else str(exc)) from None
+        advice = ("move it away or overwrite it" if isinstance(exc, StoreCorrupt)
+                  else "overwrite it")
+        raise OutputError(f"{exc}; {advice} (--overwrite; overwrite=True in Python) or choose "
+                          "another output file (-o)") from None
     except OSError as exc:
         raise OutputError(str(exc)) from None
 

@@ -303,7 +303,7 @@ class ResultStore:
             except Exception as exc:  # damaged metadata or data: h5py's own errors
                 file.close()
                 raise StoreCorrupt(f"{path}: is damaged ({type(exc).__name__}: "
-                                   f"{_one_line(exc)}); move it away or overwrite it") from None
+                                   f"{_one_line(exc)})") from None
             except BaseException:
                 file.close()
                 raise
@@ -896,38 +896,34 @@ def _open_existing(path: Path) -> h5py.File:
     if not os.access(path, os.R_OK | os.W_OK):
         raise PermissionError(f"{path}: the result file is not readable and writable")
     if not h5py.is_hdf5(path):
-        raise StoreCorrupt(f"{path}: is not an HDF5 file; move it away or overwrite it")
+        raise StoreCorrupt(f"{path}: is not an HDF5 file")
     try:
         return _open_h5(path, "r+")
     except OSError as exc:
         if "unable to lock file" in str(exc).lower():
             raise OSError(f"{path}: is open in another process (HDF5 file lock): "
                           f"{_one_line(exc)}") from None
-        raise StoreCorrupt(f"{path}: cannot be opened as HDF5 ({_one_line(exc)}); move it away or "
-                           "overwrite it") from None
+        raise StoreCorrupt(f"{path}: cannot be opened as HDF5 "
+                           f"({_one_line(exc)})") from None
     except Exception as exc:  # h5py raises RuntimeError/KeyError on damaged metadata
-        raise StoreCorrupt(f"{path}: is damaged ({type(exc).__name__}: {_one_line(exc)}); "
-                           "move it away "
-                           "or overwrite it") from None
+        raise StoreCorrupt(f"{path}: is damaged ({type(exc).__name__}: {_one_line(exc)})") from None
 
 
 def _check_existing(path: Path, file: h5py.File, axes, variables, extra, fingerprint) -> None:
     """Raise StoreCorrupt / StoreMismatch unless ``file`` can be resumed for this sweep."""
     if "fingerprint" not in file.attrs:
         raise StoreCorrupt(f"{path}: is HDF5 but not a vibrosweep result file (no 'fingerprint' "
-                           "attribute); move it away or overwrite it")
-    version = _decode_attr(file.attrs.get("format_version", 1))
+                           "attribute)")
+    version = _decode_attr(file.file.attrs.get("format_version", 1))  # the root's, for groups
     if version != FORMAT_VERSION:
         raise StoreMismatch(f"{path}: is a result file of format version {version}, written by "
-                            f"vibrosweep {_decode_attr(file.attrs.get('vibrosweep_version', '?'))}; "
+                            f"vibrosweep {_decode_attr(file.file.attrs.get('vibrosweep_version', '?'))}; "
                             f"this version writes format {FORMAT_VERSION} and cannot resume it "
-                            "(vibrosweep.open_result still reads it): overwrite it or choose "
-                            "another output file")
+                            "(vibrosweep.open_result still reads it)")
     old = _decode_attr(file.attrs["fingerprint"])
     if old != fingerprint:
         raise StoreMismatch(f"{path}: was written for a different config (fingerprint "
-                            f"{str(old)[:16]} != {fingerprint[:16]}); overwrite it or choose "
-                            "another output file")
+                            f"{str(old)[:16]} != {fingerprint[:16]})")
     shape = tuple(axis.values.size for axis in axes)
     expected = [(a.name, (a.values.size,), "f8") for a in axes]
     expected += [(name, values.shape, None) for name, _, values, _, _ in extra]
@@ -951,8 +947,7 @@ def _check_existing(path: Path, file: h5py.File, axes, variables, extra, fingerp
             unknown = sorted(set(stored.tolist()) - set(np.asarray(allowed).tolist()))
             if unknown:
                 raise StoreCorrupt(f"{path}: variable {var.name!r} holds codes {unknown} that "
-                                   "are not among its flag_values: the file is damaged; move "
-                                   "it away or overwrite it")
+                                   "are not among its flag_values: the file is damaged")
 
 
 def _dimension_names(node: h5py.Group) -> list[str]:

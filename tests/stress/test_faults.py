@@ -667,7 +667,7 @@ def test_a_full_disk_mid_run_keeps_the_finished_points_and_resumes_once_freed(
     with h5py.File(output, "r") as f:  # every finished point has its history
         for i, j in stored:
             if not data["shared"][i, j]:
-                assert len(f[f"histories/a{i:03d}_f{j:03d}/time"]) > 0
+                assert len(f[f"histories/p{i}_{j}/time"]) > 0
     filler.unlink()  # space again
     assert_resumes(config, output, reference, stored, *HISTORIES)
 

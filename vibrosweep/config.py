@@ -127,7 +127,7 @@ class RunConfig:
     scales: Scales | None = None
     resolved: dict = field(default_factory=dict, compare=False)
     base_dir: str = field(default=".", compare=False)
-    #: the resolved config as canonical JSON: what equality and hashing compare
+    #: SHA-256 of the resolved config as canonical JSON: what equality and hashing compare
     canonical: str = field(default="", repr=False)
 
     @property
@@ -150,12 +150,12 @@ class RunConfig:
     @property
     def amplitudes_physical(self) -> tuple[float, ...] | None:
         """The amplitude axis as given [µm] (physical configs)."""
-        return self.grid.axis("amplitude").values if self.physical else None
+        return tuple(self.grid.axis("amplitude").values.tolist()) if self.physical else None
 
     @property
     def frequencies_physical(self) -> tuple[float, ...] | None:
         """The frequency axis as given [Hz] (physical configs)."""
-        return self.grid.axis("frequency").values if self.physical else None
+        return tuple(self.grid.axis("frequency").values.tolist()) if self.physical else None
 
 
 class _UniqueKeySafeLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
@@ -636,9 +636,9 @@ def _build_grid(r: _Reader, units: str, values: dict, kind: str, parameter_table
             combos.append(combo)
             first = first or (res_p, res_t)
             source[c] = keyed.setdefault(combo.key(), c)
-        amplitude = np.array([[_dimensionless_amplitude(a, combo) for a in values[amp_key]]
+        amplitude = np.array([_dimensionless_amplitudes(values[amp_key], combo)
                               for combo in combos])
-        frequency = np.array([[_dimensionless_frequency(f, combo) for f in values[freq_key]]
+        frequency = np.array([_dimensionless_frequencies(values[freq_key], combo)
                               for combo in combos])
         combo_source = source
     for key, dimless, limit in ((amp_key, amplitude, MAX_AMPLITUDE),
@@ -654,12 +654,29 @@ def _build_grid(r: _Reader, units: str, values: dict, kind: str, parameter_table
     axes = []
     for key, vals in values.items():
         quantity, axis_units, long_name = _axis_info(key, units)
-        axes.append(GridAxis(key, sweepable[key], quantity, tuple(float(v) for v in vals),
-                             axis_units, long_name))
+        array = np.asarray(vals, float)
+        array.flags.writeable = False
+        axes.append(GridAxis(key, sweepable[key], quantity, array, axis_units, long_name))
     if kind == "points":  # amplitude and frequency first, as in a product grid's usual order
         axes.sort(key=lambda a: {"amplitude": 0, "frequency": 1}.get(a.quantity, 2))
     grid = Grid(kind, tuple(axes), tuple(combos), amplitude, frequency, combo_source)
     return grid, first
+
+
+def _dimensionless_amplitudes(values, combo: Combo) -> np.ndarray:
+    """X̃_b of every grid value (an array of float64)."""
+    if combo.scales is None:
+        return np.asarray(values, float)
+    return np.array([_dimensionless_amplitude(v, combo) for v in values])
+
+
+def _dimensionless_frequencies(values, combo: Combo) -> np.ndarray:
+    """f̃ of every grid value, as :func:`_dimensionless_frequency` (same operations, same
+    rounding)."""
+    if combo.rig is None:
+        return np.asarray(values, float)
+    with np.errstate(over="ignore"):  # an overflow is reported by the caller's check
+        return 2.0 * math.pi * np.asarray(values, float) / combo.rig.natural_frequency
 
 
 def _dimensionless_amplitude(value: float, combo: Combo) -> float:
@@ -777,7 +794,8 @@ def config_from_dict(data: dict, source: str = "<dict>", overrides: Sequence[str
     return RunConfig(source=source, units=units, params=first.params, protocol=first.protocol,
                      grid=grid, solver=solver, output=output, execution=execution, model=model,
                      study=study, rig=first.rig, scales=first.scales, resolved=resolved,
-                     base_dir=str(base), canonical=json.dumps(resolved, sort_keys=True))
+                     base_dir=str(base), canonical=hashlib.sha256(
+                         json.dumps(resolved, sort_keys=True).encode()).hexdigest())
 
 
 def _read(path: Path, source: str):

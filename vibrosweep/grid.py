@@ -46,14 +46,15 @@ class GridAxis:
     quantity : the dimensionless quantity it sets ("amplitude", "frequency", "v0", "k",
         "vibration_on", …); for a physical key without a dimensionless twin (``modulus_MPa``,
         ``radius_mm``, …) the key itself.
-    values : the values as given, in the key's units (a points grid: one per point).
+    values : the values as given, in the key's units (a points grid: one per point), as a
+        read-only float64 array.
     units, long_name : for the file's coordinate variable.
     """
 
     key: str
     section: str
     quantity: str
-    values: tuple[float, ...]
+    values: np.ndarray = field(repr=False)
     units: str
     long_name: str
 
@@ -177,9 +178,9 @@ class Grid:
     def coordinates(self, flat: int) -> dict:
         """{key: value} of every axis at a point, in the config's units."""
         if self.kind == "points":
-            return {a.key: a.values[flat] for a in self.axes}
+            return {a.key: float(a.values[flat]) for a in self.axes}
         index = self.index(flat)
-        return {a.key: a.values[i] for a, i in zip(self.axes, index)}
+        return {a.key: float(a.values[i]) for a, i in zip(self.axes, index)}
 
 
 def representatives(grid: Grid, shares_zero_amplitude: bool) -> np.ndarray:

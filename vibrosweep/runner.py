@@ -577,7 +577,7 @@ def dry_run_summary(cfg: RunConfig, execution) -> dict:
     runs = sum(int(plan_model(grid, s, None).compute.size) for s in specs)
     summary = {
         "config": str(cfg.source), "units": cfg.units, "grid_kind": grid.kind,
-        "grid": {a.key: list(a.values) for a in grid.axes},
+        "grid": {a.key: a.values.tolist() for a in grid.axes},
         "dims": list(grid.dims), "shape": list(grid.shape),
         "points": grid.size, "runs": runs,
         "models": [s.name for s in specs], "study": asdict(cfg.study),

@@ -819,7 +819,7 @@ def _history_bytes(history: Mapping[str, np.ndarray]) -> int:
     return sum(a.nbytes for a in arrays) + 8 * n + 2048 * (len(arrays) + 1) + 16 * 1024
 
 
-def _layout_image(axes, variables, extra, attrs, groups=None) -> bytes:
+def _layout_image(axes, variables, extra, attrs, groups=None) -> memoryview:
     """The bytes of a new result file, laid out in memory (HDF5's core driver).
 
     Why not lay it out on disk: when the disk fills up while HDF5 creates the file, h5py
@@ -833,7 +833,7 @@ def _layout_image(axes, variables, extra, attrs, groups=None) -> bytes:
         _create_layout(new, axes, variables, extra, attrs)
         for name, (group_vars, group_attrs) in (groups or {}).items():
             _create_layout(new.create_group(name), axes, group_vars, extra, group_attrs)
-    return buffer.getvalue()
+    return buffer.getbuffer()  # a view, not a copy: a 10^6-point file is ~170 MB
 
 
 def _write_new(tmp: Path, image: bytes) -> None:

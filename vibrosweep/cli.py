@@ -197,8 +197,14 @@ class _Progress:
 
     def start(self, total: int) -> None:
         from tqdm import tqdm
+        try:  # a terminal that reports no size (a fresh pty, `script`) gets 80 x 24: tqdm
+            size = os.get_terminal_size(sys.stderr.fileno())  # hides bars beyond 0 rows
+        except (OSError, ValueError):
+            size = os.terminal_size((0, 0))
+        sized = ({"dynamic_ncols": True} if size.columns > 0 and size.lines > 0
+                 else {"ncols": size.columns or 80, "nrows": size.lines or 24})
         self.bar = tqdm(total=total, disable=True if self.quiet else None, file=sys.stderr,
-                        unit="pt", dynamic_ncols=True)
+                        unit="pt", **sized)
         if not self.bar.disable:
             self._ticker = threading.Thread(target=self._tick, name="vibrosweep-progress",
                                             daemon=True)

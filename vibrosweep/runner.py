@@ -533,7 +533,41 @@ def _compute(cfg: RunConfig, store: ResultStore, jobs: int, reporter: Reporter,
         chunks.close()
         stop_workers()
         raise
+    for name, view in views.items():
+        if "vibration_gain" in view.variables:
+            _update_vibration_gain(grid, view)
     return computed, copied
+
+
+def vibration_gain(grid: Grid, pull_off: np.ndarray) -> np.ndarray:
+    """Pull-off over the pull-off without vibration of the same scene, per point: the
+    amplitude-0 point of the same combination of the other axes (NaN where the grid has
+    none, or where either pull-off is not finite)."""
+    pull_off = np.asarray(pull_off, float)
+    if grid.kind == "product":
+        a_pos = grid.position("amplitude")
+        zero = np.flatnonzero(np.asarray(grid.axis("amplitude").values) == 0.0)
+        if not zero.size:
+            return np.full(pull_off.shape, np.nan)
+        rest = np.take(pull_off, [int(zero[0])], axis=a_pos)  # same for every frequency
+        f_pos = grid.position("frequency")
+        rest = np.take(rest, [0], axis=f_pos)
+    else:
+        by_key = {}
+        for p, combo in enumerate(grid.combos):
+            if float(grid.amplitude[p]) == 0.0:
+                by_key.setdefault(combo.key(), p)
+        index = np.array([by_key.get(c.key(), -1) for c in grid.combos])
+        rest = np.where(index >= 0, pull_off[np.maximum(index, 0)], np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gain = pull_off / rest
+    return np.where(np.isfinite(gain), gain, np.nan)
+
+
+def _update_vibration_gain(grid: Grid, view: ResultStore) -> None:
+    gain = vibration_gain(grid, view.read_variable("pull_off"))
+    if not np.array_equal(gain, view.read_variable("vibration_gain"), equal_nan=True):
+        view.write_derived("vibration_gain", gain)
 
 
 def _chunk_size(n_tasks: int, jobs: int) -> int | None:

@@ -461,6 +461,20 @@ class ResultStore:
             root._damaged = True
             raise
 
+    def write_derived(self, name: str, values: np.ndarray) -> None:
+        """Overwrite the whole variable ``name`` with ``values`` (a quantity derived from
+        stored points, e.g. the vibration gain; statuses untouched). Derived from the file
+        alone, it is recomputed on resume, so a write cut short loses nothing."""
+        file = self._require_node()
+        root = self._owner or self
+        try:
+            with _interrupts_deferred():
+                file[name][...] = values
+                file.file.flush()
+        except (OSError, RuntimeError):
+            root._damaged = True
+            raise
+
     def _write_slab(self, file, prepared) -> None:
         if len(prepared) == 1:  # one element per variable: no slab to read back
             self._write_point(file, *prepared[0])

@@ -169,5 +169,7 @@ def pull_off(config, *, model: str | None = None, **point) -> Point:
     scene = single.grid.scene(0)
     outcome = spec.evaluate(scene.params, scene.protocol, scene.vibration, single.solver,
                             single.output, scene.scales, single.study)
+    from .output import physical_message
     return Point(dict(outcome.values), single.grid.coordinates(0), Status(int(outcome.status)),
-                 outcome.message, outcome.method, outcome.history)
+                 physical_message(outcome.message, scene.scales), outcome.method,
+                 outcome.history)

@@ -6,6 +6,7 @@ name; the HDF5 file, the ``--json`` rows and the README are built from it.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 from .parameters import JKR_PULL_OFF
@@ -165,3 +166,25 @@ def json_row(amplitude: float, frequency: float, values: dict, status, message: 
 
 
 _METHOD_NAMES_BY_CODE = {code: name for name, code in METHOD_CODES.items()}
+
+
+_TIME_IN_MESSAGE = re.compile(r"\bt = ([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)")
+_PULL_OFF_IN_MESSAGE = re.compile(r"\bpull-off ([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)")
+
+
+def physical_message(message: str, scales) -> str:
+    """A solver's message with its dimensionless times and pull-offs said in seconds and
+    millinewtons too, for a physical config: "detached at t = 66727.1" becomes
+    "detached at t = 947.8 s (66727.1 in units of 1/omega_n)". ``scales``: the point's
+    :class:`vibrosweep.parameters.Scales` (None: the message as it is)."""
+    if scales is None or not message:
+        return message
+
+    def seconds(match):
+        t = float(match.group(1))
+        return f"t = {t * scales.time:.6g} s ({match.group(1)} in units of 1/omega_n)"
+
+    def millinewtons(match):
+        f = float(match.group(1))
+        return f"pull-off {f * scales.force * 1e3:.6g} mN ({match.group(1)} in units of F_r)"
+    return _PULL_OFF_IN_MESSAGE.sub(millinewtons, _TIME_IN_MESSAGE.sub(seconds, message))

@@ -25,7 +25,7 @@ from .config import RunConfig, config_fingerprint, resolved_json
 from .errors import OutputError, RunFailed, RunInterrupted
 from .grid import POINT_DIM, Grid, boxes, representatives, source_groups
 from .models import ModelSpec, model_specs
-from .output import json_row, variable_attrs
+from .output import json_row, physical_message, variable_attrs
 from .parameters import default_end_time
 from .status import STATUS_MEANING, Status
 from .store import Axis, ResultStore, StoreCorrupt, StoreError, Variable
@@ -412,7 +412,7 @@ def _row(cfg: RunConfig, model: str, flat: int, values: dict, status: Status, me
     scene = grid.scene(flat)
     coords = grid.coordinates(flat)
     row = json_row(scene.vibration.amplitude, scene.vibration.frequency, values,
-                   status, message, method, coords)
+                   status, physical_message(message, scene.scales), method, coords)
     if grid.kind == "points":
         row = {POINT_DIM: int(flat), **row}
     if many or model != "full":

@@ -1,5 +1,5 @@
 """The per-point variable table (vibrosweep.output.POINT_VARIABLES) against what is written and
-what the README documents."""
+what docs/output.md documents."""
 import re
 from pathlib import Path
 
@@ -8,7 +8,7 @@ from vibrosweep.parameters import REFERENCE_RIG, to_dimensionless
 from vibrosweep.solvers import PointResult
 from vibrosweep.status import Status
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+OUTPUT_DOC = Path(__file__).resolve().parents[2] / "docs" / "output.md"
 
 
 def test_every_variable_of_the_table_gets_a_value_and_no_other():
@@ -25,9 +25,22 @@ def test_the_fallback_count_is_written():
     assert values["n_fallbacks"] == 7 and values["n_stiff_steps"] == 120
 
 
-def test_the_readme_output_table_names_every_variable():
-    text = README.read_text()
-    table = text[text.index("## The output file"):text.index("## Statuses")]
+def test_the_output_docs_table_names_every_variable():
+    text = OUTPUT_DOC.read_text()
+    table = text[text.index("### Variables"):text.index("### Attributes")]
     documented = set(re.findall(r"`([a-zA-Z_]+)`", table))
     missing = [v.name for v in POINT_VARIABLES if v.name not in documented]
-    assert not missing, f"README's output table lacks {missing}"
+    assert not missing, f"docs/output.md's variable table lacks {missing}"
+
+
+def test_physical_messages_say_seconds_and_millinewtons():
+    from vibrosweep.output import physical_message
+    from vibrosweep.parameters import REFERENCE_RIG, reference_scales
+    scales = reference_scales(REFERENCE_RIG)
+    text = physical_message("detached at t = 66727.1; ill-conditioned: pull-off 18.5 at "
+                            "rtol/10", scales)
+    seconds = 66727.1 / REFERENCE_RIG.natural_frequency
+    assert f"t = {seconds:.6g} s (66727.1 in units of 1/omega_n)" in text
+    assert f"pull-off {18.5 * scales.force * 1e3:.6g} mN (18.5 in units of F_r)" in text
+    assert physical_message("contact lost at t = 0.230239, before", None) == (
+        "contact lost at t = 0.230239, before")

@@ -22,3 +22,45 @@ def reference_cases():
     if not REFERENCE_CASES.exists():
         pytest.skip(f"{REFERENCE_CASES} not found (the shared folder sits beside the repository)")
     return {c["name"]: c for c in json.loads(REFERENCE_CASES.read_text())["cases"]}
+
+
+#: The study parameters of docs/model.md (dimensionless), unloading fast so runs are short.
+STUDY_PARAMETERS = {"units": "dimensionless", "k": 0.0774, "zeta": 0.0317, "v0": 9.168e-4,
+                    "alpha": 0.531, "preload": -6.547, "rate": -3.0}
+STUDY_PROTOCOL = {"vibration_on": 5.0, "unloading_start": 20.0}
+#: The reference rig through its preset, with the rig's 60 s vibration dwell.
+RIG_PARAMETERS = {"units": "physical", "preset": "reference_rig"}
+RIG_PROTOCOL = {"vibration_on_s": 0.0, "unloading_start_s": 60.0}
+
+
+@pytest.fixture
+def study_config():
+    """A function (grid, **parameter overrides) -> a dimensionless config dict on the study
+    parameters; a parameter that is a grid axis is left out of [parameters]."""
+    def make(grid, **parameters):
+        swept = set(grid) | set(grid.get("points", {}) if isinstance(grid.get("points"), dict)
+                                else ())
+        params = {k: v for k, v in {**STUDY_PARAMETERS, **parameters}.items() if k not in swept}
+        return {"parameters": params, "protocol": dict(STUDY_PROTOCOL), "grid": dict(grid)}
+    return make
+
+
+@pytest.fixture
+def rig_config():
+    """A function (grid, **parameter overrides) -> a physical config dict on the rig preset."""
+    def make(grid, **parameters):
+        params = {k: v for k, v in {**RIG_PARAMETERS, **parameters}.items() if k not in grid}
+        return {"parameters": params, "protocol": dict(RIG_PROTOCOL), "grid": dict(grid)}
+    return make
+
+
+def config_text(data: dict) -> str:
+    """A config dict as TOML text (sections of scalars, lists and inline tables)."""
+    import json as _json
+
+    def value(v):
+        if isinstance(v, dict):
+            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
+        return _json.dumps(v)
+    return "".join(f"[{section}]\n" + "".join(f"{k} = {value(v)}\n" for k, v in table.items())
+                   + "\n" for section, table in data.items())

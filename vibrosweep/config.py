@@ -597,8 +597,9 @@ def _build_grid(r: _Reader, units: str, values: dict, kind: str, parameter_table
         section = sweepable[key]
         own = parameter_table if section == "parameters" else protocol_table
         if section != "vibration" and key in own:
-            raise r.error(f"grid.{key}", f"is also given as {section}.{key}: a key is either "
-                          f"a value in [{section}] or an axis in [grid]; remove one")
+            where = f"grid.points column {key}" if kind == "points" else f"grid.{key}"
+            raise r.error(where, f"is also given as {section}.{key}: a key is either a value "
+                          f"in [{section}] or swept in [grid]; remove one")
     swept = [k for k in values if sweepable[k] != "vibration"]
 
     def resolve(point_values: dict, label: str = ""):

@@ -109,6 +109,15 @@ def _quantity(dset) -> Quantity:
     return Quantity(dset[()], text("units", "1"), text("long_name", dset.name.lstrip("/")))
 
 
+def _history_index(attrs, dims) -> tuple | None:
+    """A history group's grid index, read from its ``{dim}_index`` attributes (the group's
+    name is not parsed: ``a{i:03d}_f{j:03d}`` grows past three digits); None when one lacks."""
+    try:
+        return tuple(int(attrs[f"{dim}_index"]) for dim in dims)
+    except (KeyError, TypeError, ValueError):
+        return None
+
+
 @dataclass
 class ResultData:
     """What a result file holds, read once; histories are read when asked for."""
@@ -241,13 +250,10 @@ def load_result(path) -> ResultData:
             group = file.get(HISTORIES)
             if isinstance(group, h5py.Group):
                 for name, sub in group.items():
-                    try:
-                        i, j = int(name[1:4]), int(name[6:9])
-                    except ValueError:
+                    index = _history_index(sub.attrs, ("amplitude", "frequency"))
+                    if index is None:
                         continue
-                    if not (name.startswith("a") and name[4:6] == "_f"):
-                        continue
-                    histories[(i, j)] = name
+                    histories[index] = name
                     modes.add("raw" if "radius" in sub else "averaged")
             models = {name: {key: _quantity(obj) for key, obj in sub.items()
                              if isinstance(obj, h5py.Dataset)}

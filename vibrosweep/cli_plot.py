@@ -8,6 +8,7 @@ that can be drawn.
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import click
@@ -36,8 +37,13 @@ class BadInput(click.ClickException):
 @click.option("--kind", "kinds", type=click.Choice(KINDS), multiple=True,
               help="Draw only this kind (repeatable) [default: every kind of the file's study "
                    "that it can give].")
+@click.option("--select", "selections", multiple=True, metavar="KEY=VALUE",
+              help="For a file with more axes than amplitude and frequency: draw the slice at "
+                   "this value of the axis KEY (a dimension name, e.g. v0_um_per_s=44.5; the "
+                   "nearest grid value; repeatable) [default: each such axis's first value, "
+                   "with a note].")
 @click.option("-q", "--quiet", is_flag=True, help="No notes on stderr.")
-def plot(result, output_dir, fmt, measured, kinds, quiet):
+def plot(result, output_dir, fmt, measured, kinds, selections, quiet):
     """Draw the figures of the result file RESULT into <stem>_<kind>.<format>.
 
     Kinds: map (enhancement over amplitude x frequency with the contact resonance),
@@ -46,14 +52,19 @@ def plot(result, output_dir, fmt, measured, kinds, quiet):
     radius and spring force vs time with the protocol's events); for a preload study,
     resonance (steady amplitudes vs frequency, linear estimates). A kind the file cannot give
     (e.g. no histories) is skipped with a note. The saved paths are printed on stdout.
+
+    A file swept over more axes draws one amplitude x frequency slice: --select fixes the
+    others (their values are in every title). A list of points (grid_kind = points) gets
+    pull_off only.
     """
     from . import plotting
     try:
         plotting.require_matplotlib()
     except plotting.MatplotlibMissing:
         raise BadInput(f"the plot command needs matplotlib: {INSTALL_HINT}") from None
+    select = _parse_selections(selections)
     try:
-        data = plotting.load_result(result)
+        data = plotting.load_result(result, select)
         points = plotting.read_measured(measured, data) if measured is not None else None
     except plotting.PlotInputError as exc:
         raise BadInput(str(exc)) from None
@@ -67,6 +78,8 @@ def plot(result, output_dir, fmt, measured, kinds, quiet):
         raise BadInput(f"{result}: nothing to plot: "
                        + "; ".join(f"{kind}: {why}" for kind, why in reasons.items()))
     if not quiet:
+        for note in data.notes:
+            click.echo(note, err=True)
         for kind, why in reasons.items():
             click.echo(f"{result}: {kind} skipped: {why}", err=True)
     if len(data.histories) > plotting.MAX_HISTORIES and not quiet and (
@@ -85,3 +98,23 @@ def plot(result, output_dir, fmt, measured, kinds, quiet):
         except OSError as exc:
             raise BadInput(f"{path}: cannot write the figure ({exc.strerror or exc})") from None
         click.echo(str(path))
+
+
+def _parse_selections(selections) -> dict:
+    """``("v0_um_per_s=44.5", …)`` → ``{"v0_um_per_s": 44.5}``; BadInput names the bad one."""
+    out = {}
+    for text in selections:
+        key, sep, value = text.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise BadInput(f"--select {text!r}: must be KEY=VALUE, e.g. v0_um_per_s=44.5")
+        try:
+            number = float(value)
+        except ValueError:
+            raise BadInput(f"--select {text}: {value.strip()!r} is not a number") from None
+        if not math.isfinite(number):
+            raise BadInput(f"--select {text}: must be a finite number")
+        if key in out:
+            raise BadInput(f"--select {key} is given twice")
+        out[key] = number
+    return out

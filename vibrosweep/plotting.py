@@ -28,7 +28,9 @@ as further lines per frequency, one line style per model.
 from __future__ import annotations
 
 import csv
+import difflib
 import math
+import re
 import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -85,28 +87,85 @@ def _new_figure(**kwargs):
 
 
 # ============================================================================ reading the file
+#: Format versions this reader knows (version 1 files have no ``format_version`` attribute).
+FORMAT_VERSIONS = (1, 2)
+#: Keys whose value at a selection replaces the file's ``dimensionless_<key>`` attribute.
+DIMENSIONLESS_KEYS = ("k", "zeta", "v0", "alpha", "preload", "rate", "vibration_on",
+                      "unloading_start", "t_end")
+
+
+def unit_text(units: str) -> str:
+    """Units as a figure writes them: ``um`` → ``µm`` (files keep the UDUNITS spelling)."""
+    return re.sub(r"(?<![A-Za-z])um(?![A-Za-z])", "µm", units)
+
+
 @dataclass(frozen=True)
 class Quantity:
-    """An array with the ``units`` and ``long_name`` of the file (or of a conversion)."""
+    """An array with the ``units`` and ``long_name`` of the file (or of a conversion), and the
+    names of the dimensions it lies over (``()`` for a scalar or when unknown)."""
 
     values: np.ndarray
     units: str
     long_name: str
+    dims: tuple = ()
+    quantity: str = ""  # the ``quantity`` attribute of an axis's coordinate (format 2)
 
     @property
     def label(self) -> str:
-        """``long_name [units]``, as xarray labels plots."""
-        return f"{self.long_name} [{self.units}]"
+        """``long_name [units]``, as xarray labels plots (with ``µm`` for ``um``)."""
+        return f"{self.long_name} [{unit_text(self.units)}]"
+
+    @property
+    def unit_suffix(self) -> str:
+        """``" µm"`` to write after a value; ``""`` when dimensionless."""
+        return "" if self.units == "1" else f" {unit_text(self.units)}"
 
     def scaled(self, factor: float, units: str) -> "Quantity":
-        return Quantity(np.asarray(self.values, dtype=float) * factor, units, self.long_name)
+        return Quantity(np.asarray(self.values, dtype=float) * factor, units, self.long_name,
+                        self.dims, self.quantity)
 
 
-def _quantity(dset) -> Quantity:
-    def text(key, default):
-        value = dset.attrs.get(key, default)
-        return value.decode() if isinstance(value, bytes) else str(value)
-    return Quantity(dset[()], text("units", "1"), text("long_name", dset.name.lstrip("/")))
+def _text(value) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def _quantity(dset, dims=()) -> Quantity:
+    return Quantity(dset[()], _text(dset.attrs.get("units", "1")),
+                    _text(dset.attrs.get("long_name", dset.name.lstrip("/"))), tuple(dims),
+                    _text(dset.attrs.get("quantity", "")))
+
+
+def _dims_of(dset) -> tuple | None:
+    """A dataset's dimension names from its attached dimension scales (a scale is its own
+    dimension); None when a dimension has no scale attached."""
+    if dset.ndim == 0:
+        return ()
+    if dset.ndim == 1 and h5py.h5ds.is_scale(dset.id):
+        return (dset.name.rsplit("/", 1)[-1],)
+    dims = []
+    for k in range(dset.ndim):
+        scales = dset.dims[k]
+        if len(scales) == 0:
+            return None
+        dims.append(scales[0].name.rsplit("/", 1)[-1])
+    return tuple(dims)
+
+
+def _grid_variables(node, sizes: dict) -> dict:
+    """{name: Quantity} of the datasets of a group that lie on the grid (``sizes``: dimension
+    name -> length, in the file's order). A dataset without scales counts as over every axis
+    when its shape is the grid's."""
+    out = {}
+    for name, obj in node.items():
+        if not isinstance(obj, h5py.Dataset):
+            continue
+        dims = _dims_of(obj)
+        if dims is None and obj.shape == tuple(sizes.values()):
+            dims = tuple(sizes)
+        if dims is None or any(sizes.get(d) != n for d, n in zip(dims, obj.shape)):
+            continue
+        out[name] = _quantity(obj, dims)
+    return out
 
 
 def _history_index(attrs, dims) -> tuple | None:
@@ -120,7 +179,13 @@ def _history_index(attrs, dims) -> tuple | None:
 
 @dataclass
 class ResultData:
-    """What a result file holds, read once; histories are read when asked for."""
+    """What a result file holds, read once, as the 2-D slice amplitude × frequency that the
+    figures draw (:func:`load_result` picks it); histories are read when asked for.
+
+    ``variables`` are over (amplitude, frequency) in that order (1-D for coordinates of one
+    of them, scalars for coordinates of the fixed axes); for a ``points`` grid they are 1-D
+    over the points. ``selection`` holds the value chosen for every other axis of the file.
+    """
 
     path: Path
     attrs: dict
@@ -128,6 +193,10 @@ class ResultData:
     histories: dict  # (i, j) -> group name under /histories
     history_mode: str | None  # "averaged", "raw" or None
     models: dict = field(default_factory=dict)  # group name -> {name: Quantity} (companions)
+    selection: dict = field(default_factory=dict)  # other axis -> (index, value, its Quantity)
+    notes: list = field(default_factory=list)  # what was chosen for the user (stderr notes)
+    axes: tuple = ("amplitude", "frequency")  # every dimension of the file, in order
+    grid_kind: str = "product"
     _cache: dict = field(default_factory=dict, repr=False)
 
     # ------------------------------------------------------------------ units
@@ -158,6 +227,15 @@ class ResultData:
     def pull_off(self) -> Quantity:
         return self.model_pull_off(self.variables)
 
+    @property
+    def selection_text(self) -> str:
+        """``v0_um_per_s = 44.5, preload_mN = -250``: the fixed axes, for figure titles."""
+        return ", ".join(f"{name} = {value:.4g}" for name, (_, value) in self.selection.items())
+
+    def title(self, text: str) -> str:
+        """A figure title with the fixed axes (if any) on a line of its own."""
+        return text + (f"\n{_wrap(self.selection_text, 80)}" if self.selection else "")
+
     def model_pull_off(self, variables: dict) -> Quantity:
         """The pull-off of a model's variables, physical when the run was."""
         if self.physical and "pull_off_N" in variables:
@@ -185,16 +263,21 @@ class ResultData:
         return (self.attr("scale_time_s"), "s") if self.physical else (1.0, "1")
 
     # ------------------------------------------------------------------ contents
+    def require_product(self, kind: str) -> None:
+        """MissingData for a figure that needs an amplitude × frequency product grid."""
+        if self.grid_kind != "product":
+            raise MissingData(f"{kind} needs a product grid (amplitude x frequency); this file "
+                              f"is a list of {self.variables['status'].values.size} points "
+                              "(grid_kind = points): only pull_off is drawn for it")
+
     def status(self) -> np.ndarray:
         return np.asarray(self.variables["status"].values, dtype=int)
 
     def point_label(self, i: int, j: int) -> str:
         a, f = self.amplitude, self.frequency
-        ua = "" if a.units == "1" else f" {a.units}"
-        uf = "" if f.units == "1" else f" {f.units}"
         if a.values[i] == 0:
             return "X = 0 (no vibration)"
-        return f"X = {a.values[i]:.4g}{ua}, f = {f.values[j]:.4g}{uf}"
+        return f"X = {a.values[i]:.4g}{a.unit_suffix}, f = {f.values[j]:.4g}{f.unit_suffix}"
 
     def history(self, i: int, j: int) -> dict:
         """The history columns of point (i, j) as Quantities (read on first use)."""
@@ -231,9 +314,58 @@ def _open(path: Path) -> h5py.File:
         return h5py.File(path, "r")
 
 
-def load_result(path) -> ResultData:
-    """Read a vibrosweep result file (HDF5) for plotting. :class:`PlotInputError` when it
-    is missing or not a vibrosweep result file."""
+@dataclass(frozen=True)
+class _FileGrid:
+    """The grid of a file as stored: every dimension (name -> its coordinate), in order."""
+
+    axes: dict  # dimension name -> Quantity (1-D)
+    quantity: dict  # dimension name -> the dimensionless name it stands for
+    kind: str  # "product" or "points"
+
+    def axis_of(self, quantity: str) -> str | None:
+        return next((name for name, q in self.quantity.items() if q == quantity), None)
+
+
+def _read_grid(file, path: Path, attrs: dict) -> _FileGrid:
+    version = attrs.get("format_version", 1)
+    try:
+        version = int(version)
+    except (TypeError, ValueError):
+        version = None
+    if version not in FORMAT_VERSIONS:
+        raise PlotInputError(f"{path}: format_version = {attrs.get('format_version')!r}: this "
+                             f"vibrosweep reads versions {', '.join(map(str, FORMAT_VERSIONS))} "
+                             "(a newer vibrosweep wrote it: upgrade)")
+    if version == 1:
+        names, kind = ("amplitude", "frequency"), "product"
+    else:
+        names = tuple(str(attrs.get("axes", "")).split())
+        kind = str(attrs.get("grid_kind", "product"))
+        if not names or kind not in ("product", "points"):
+            raise PlotInputError(f"{path}: format_version 2 without a valid 'axes' and "
+                                 f"'grid_kind' (axes = {attrs.get('axes')!r}, grid_kind = "
+                                 f"{attrs.get('grid_kind')!r}); not a vibrosweep result file")
+    axes, quantity = {}, {}
+    for name in names:
+        dset = file.get(name)
+        if not isinstance(dset, h5py.Dataset) or dset.ndim != 1:
+            raise PlotInputError(f"{path}: has no 1-D coordinate {name!r} for its axis {name!r}; "
+                                 "not a vibrosweep result file")
+        axes[name] = _quantity(dset, (name,))
+        quantity[name] = _text(dset.attrs.get("quantity", name))
+    return _FileGrid(axes, quantity, kind)
+
+
+def load_result(path, select=None) -> ResultData:
+    """Read a vibrosweep result file (HDF5, format version 1 or 2) for plotting.
+
+    A file with more axes than amplitude and frequency (an N-D sweep) is read as one
+    amplitude × frequency slice: ``select`` maps other axes (dimension names, e.g.
+    ``{"v0_um_per_s": 44.5}``) to a value, the nearest on the grid is taken; an axis not in
+    ``select`` takes its first value. What was chosen is in ``ResultData.selection`` (and in
+    every figure's title) and, for axes not selected, one line each in ``ResultData.notes``.
+    :class:`PlotInputError` when the file is missing, not a vibrosweep result file, or
+    ``select`` names no axis of it (:class:`SelectionError`)."""
     path = Path(path)
     try:
         read_summary(path)  # the same checks and messages as `vibrosweep info`
@@ -242,31 +374,132 @@ def load_result(path) -> ResultData:
     try:
         with _open(path) as file:
             attrs = {k: (v.decode() if isinstance(v, bytes) else
-                         v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v)
+                         v.item() if isinstance(v, np.generic) or (
+                             isinstance(v, np.ndarray) and v.ndim == 0) else v)
                      for k, v in file.attrs.items()}
-            variables = {name: _quantity(obj) for name, obj in file.items()
-                         if isinstance(obj, h5py.Dataset)}
-            histories, modes = {}, set()
+            grid = _read_grid(file, path, attrs)
+            sizes = {name: axis.values.size for name, axis in grid.axes.items()}
+            variables = _grid_variables(file, sizes)
+            histories, modes = {}, {}
             group = file.get(HISTORIES)
             if isinstance(group, h5py.Group):
                 for name, sub in group.items():
-                    index = _history_index(sub.attrs, ("amplitude", "frequency"))
-                    if index is None:
+                    index = _history_index(sub.attrs, tuple(sizes))
+                    if index is None or not isinstance(sub, h5py.Group):
                         continue
                     histories[index] = name
-                    modes.add("raw" if "radius" in sub else "averaged")
-            models = {name: {key: _quantity(obj) for key, obj in sub.items()
-                             if isinstance(obj, h5py.Dataset)}
-                      for name, sub in file.items()
+                    modes[index] = "raw" if "radius" in sub else "averaged"
+            models = {name: _grid_variables(sub, sizes) for name, sub in file.items()
                       if isinstance(sub, h5py.Group) and "model_kind" in sub.attrs
                       and "status" in sub}
     except OSError as exc:
         raise PlotInputError(f"{path}: cannot be read ({exc})") from None
-    for name in ("amplitude", "frequency", "status"):
-        if name not in variables:
-            raise PlotInputError(f"{path}: has no {name!r} variable; not a vibrosweep result file")
-    mode = "raw" if "raw" in modes else ("averaged" if modes else None)
-    return ResultData(path, attrs, variables, histories, mode, models)
+    if "status" not in variables:
+        raise PlotInputError(f"{path}: has no 'status' over its axes; not a vibrosweep "
+                             "result file")
+    if grid.kind == "points":
+        return _points_result(path, attrs, grid, variables, models, select)
+    return _slice(path, attrs, grid, variables, histories, modes, models, select or {})
+
+
+class SelectionError(PlotInputError):
+    """``select`` names something that is not an axis to choose a value of (one line)."""
+
+
+def _slice(path, attrs, grid, variables, histories, modes, models, select) -> ResultData:
+    amp, freq = grid.axis_of("amplitude"), grid.axis_of("frequency")
+    if amp is None or freq is None:
+        raise PlotInputError(f"{path}: the figures need an amplitude and a frequency axis; the "
+                             f"file's axes are {' '.join(grid.axes)}")
+    others = [name for name in grid.axes if name not in (amp, freq)]
+    for key in select:
+        if key not in others:
+            raise SelectionError(_selection_error(path, key, grid, amp, freq, others))
+    chosen, notes = {}, []
+    for name in others:
+        values = np.asarray(grid.axes[name].values, float)
+        if name in select:
+            want = float(select[name])
+            index = int(np.argmin(np.abs(values - want)))
+            if not math.isclose(values[index], want, rel_tol=1e-9, abs_tol=1e-12):
+                notes.append(f"note: {name} = {want:.6g} is not on the grid; plotting the "
+                             f"nearest, {name} = {values[index]:.6g}")
+        else:
+            index = 0
+            if values.size > 1:
+                notes.append(f"note: {name} has {values.size} values; plotting {name} = "
+                             f"{values[0]:.6g} (choose with --select {name}=VALUE)")
+        chosen[name] = (index, float(values[index]))
+
+    def cut(q: Quantity) -> Quantity:
+        index = tuple(chosen[d][0] if d in chosen else slice(None) for d in q.dims)
+        values = np.asarray(q.values)[index] if q.dims else np.asarray(q.values)
+        kept = [d for d in q.dims if d not in chosen]
+        order = sorted(range(len(kept)), key=lambda k: (amp, freq).index(kept[k]))
+        return Quantity(np.transpose(values, order) if len(kept) > 1 else values, q.units,
+                        q.long_name, tuple(kept[k] for k in order), q.quantity)
+
+    def cut_all(group: dict) -> dict:
+        return {name: cut(q) for name, q in group.items()}
+
+    sliced = cut_all(variables)
+    attrs = dict(attrs)
+    # the scenes' constants at the selection: dimensionless values and scales swept with an
+    # axis become scalars here and replace the file's attributes of the same meaning
+    for name, q in sliced.items():
+        values = np.asarray(q.values, float) if q.values.dtype.kind in "iuf" else None
+        if values is None or values.size == 0:
+            continue
+        constant = values.ndim == 0 or bool(np.all(values == values.flat[0]))
+        if name in DIMENSIONLESS_KEYS and values.ndim == 0:
+            attrs[f"dimensionless_{name}"] = float(values)
+        elif name.startswith("scale_") and constant:
+            attrs[name] = float(values.flat[0])
+    dims = tuple(grid.axes)
+    positions = [dims.index(amp), dims.index(freq)]
+    kept_histories, kept_modes = {}, set()
+    for index, name in histories.items():
+        if all(index[dims.index(d)] == chosen[d][0] for d in chosen):
+            key = (index[positions[0]], index[positions[1]])
+            kept_histories[key] = name
+            kept_modes.add(modes[index])
+    mode = "raw" if "raw" in kept_modes else ("averaged" if kept_modes else None)
+    # the dimensionless axes are the dimensions of a dimensionless file and auxiliary
+    # coordinates of a physical one: the figures need both
+    for name in ("amplitude", "frequency"):
+        if name not in sliced:
+            raise PlotInputError(f"{path}: has no dimensionless {name!r} coordinate over its "
+                                 f"axes {' '.join(dims)}; not a vibrosweep result file")
+    return ResultData(path, attrs, sliced, kept_histories, mode,
+                      {name: cut_all(group) for name, group in models.items()},
+                      selection=chosen, notes=notes, axes=dims)
+
+
+def _selection_error(path, key, grid, amp, freq, others) -> str:
+    if key in (amp, freq):
+        why = f"{key} is an axis of every figure, not one to fix"
+    else:
+        close = ([name for name in others if grid.quantity[name] == key]  # v0 -> v0_um_per_s
+                 or difflib.get_close_matches(key, others, n=1))
+        why = "not an axis of the file" + (f" (did you mean {close[0]}?)" if close else "")
+    allowed = ("the axes to choose from: " + ", ".join(others) if others else
+               f"the file has no axis besides {amp} and {freq}: drop --select")
+    return f"{path}: --select {key}: {why}; {allowed}"
+
+
+def _points_result(path, attrs, grid, variables, models, select) -> ResultData:
+    if select:
+        key = next(iter(select))
+        raise SelectionError(f"{path}: --select {key}: the file is a list of points "
+                             "(grid_kind = points), with no axes to fix: drop --select")
+    result = ResultData(path, attrs, variables, {}, None, models, axes=tuple(grid.axes),
+                        grid_kind="points")
+    try:
+        result.amplitude, result.frequency  # noqa: B018  (both must be there)
+    except KeyError as exc:
+        raise PlotInputError(f"{path}: a list of points without the coordinate {exc} over "
+                             "'point'; not a vibrosweep result file") from None
+    return result
 
 
 # ============================================================================ measured data
@@ -396,6 +629,7 @@ def enhancement_map(result: ResultData):
     Points without a pull-off (detached at onset, time limit, failures, pending) are blank
     and marked.
     """
+    result.require_product("map")
     a_ax, f_ax = result.amplitude, result.frequency
     if a_ax.values.size < 2 or f_ax.values.size < 2:
         raise MissingData(f"the map needs at least 2 amplitudes and 2 frequencies, the file has "
@@ -479,7 +713,7 @@ def enhancement_map(result: ResultData):
                                    for s in result.status()[bad]})) + ")"))
     ax.set_xlabel(_wrap(a_ax.label))
     ax.set_ylabel(_wrap(f_ax.label))
-    ax.set_title("pull-off enhancement" + (f"\n{_wrap(note, 80)}" if note else ""),
+    ax.set_title(result.title("pull-off enhancement" + (f"\n{_wrap(note, 80)}" if note else "")),
                  fontsize=10)
     if handles:
         ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.8)
@@ -503,12 +737,15 @@ def _log_levels(lo: float, hi: float) -> np.ndarray:
 def pull_off_curves(result: ResultData, measured: Measured | None = None):
     """Pull-off vs amplitude, one curve per frequency (error bars: ``pull_off_error``;
     open markers: ill-conditioned points), the quasi-static JKR value 3/2 for reference and
-    the measured points when given."""
+    the measured points when given. A ``points`` file: one marker per point, in the colour of
+    its frequency."""
     po = result.pull_off
     values = np.asarray(po.values, dtype=float)
     if not np.isfinite(values).any():
         raise MissingData("no point has a pull-off yet (status: " + ", ".join(sorted(
             {Status(int(s)).label for s in result.status().ravel()})) + ")")
+    if result.grid_kind == "points":
+        return _points_pull_off(result, measured)
     fig = _new_figure(figsize=(7.0, 5.0), layout="constrained")
     ax = fig.add_subplot()
     x = np.asarray(result.amplitude.values, float)
@@ -518,7 +755,7 @@ def pull_off_curves(result: ResultData, measured: Measured | None = None):
     err = None if err is None else np.asarray(err.values, float) * fs
     ill = result.variables.get("ill_conditioned")
     ill = None if ill is None else np.asarray(ill.values, int).astype(bool)
-    uf = "" if result.frequency.units == "1" else f" {result.frequency.units}"
+    uf = result.frequency.unit_suffix
     colors = {}
     drawn = [j for j in range(freqs.size) if np.isfinite(values[:, j]).any()]
     if len(drawn) > MAX_CURVES:
@@ -546,8 +783,50 @@ def pull_off_curves(result: ResultData, measured: Measured | None = None):
     ax.set_xlabel(_wrap(result.amplitude.label))
     ax.set_ylabel(_wrap(po.label))
     n_with = sum(np.isfinite(values[:, j]).any() for j in range(freqs.size))
-    ax.set_title("pull-off force vs vibration amplitude" + (
-        f" ({len(drawn)} of {n_with} frequencies)" if len(drawn) < n_with else ""), fontsize=10)
+    ax.set_title(result.title("pull-off force vs vibration amplitude" + (
+        f" ({len(drawn)} of {n_with} frequencies)" if len(drawn) < n_with else "")),
+        fontsize=10)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def _points_pull_off(result: ResultData, measured: Measured | None):
+    """Pull-off vs amplitude of a list of points: markers (the points need not lie on
+    lines), one colour per frequency (the MAX_CURVES most populated ones; the others grey)."""
+    values = np.asarray(result.pull_off.values, dtype=float)
+    x = np.asarray(result.amplitude.values, float)
+    freqs = np.asarray(result.frequency.values, float)
+    fs, _ = result.force_scale
+    uf = result.frequency.unit_suffix
+    fig = _new_figure(figsize=(7.0, 5.0), layout="constrained")
+    ax = fig.add_subplot()
+    unique, counts = np.unique(freqs, return_counts=True)
+    coloured = set(unique[np.argsort(-counts, kind="stable")[:MAX_CURVES]])
+    colors = {}
+    for k, f in enumerate(unique):
+        sel = (freqs == f) & np.isfinite(values)
+        if not sel.any():
+            continue
+        order = np.argsort(x[sel])
+        color = f"C{len(colors) % 10}" if f in coloured else "0.6"
+        ax.plot(x[sel][order], values[sel][order], "o", ms=6, color=color,
+                label=f"f = {f:.4g}{uf}" if f in coloured else None)
+        colors[int(np.flatnonzero(freqs == f)[0])] = color
+    if len(unique) > len(coloured):
+        ax.plot([], [], "o", color="0.6", label=f"{len(unique) - len(coloured)} other "
+                                                "frequencies")
+    ax.axhline(JKR_PULL_OFF * fs, color="0.4", ls="--", lw=1.0,
+               label="quasi-static JKR pull-off (3/2)")
+    if measured is not None:
+        _overlay_measured(ax, measured, freqs, colors, uf)
+    ax.set_xlabel(_wrap(result.amplitude.label))
+    ax.set_ylabel(_wrap(result.pull_off.label))
+    varying = [name for name, q in result.variables.items()
+               if q.dims == ("point",) and q.quantity not in ("", "amplitude", "frequency")
+               and np.unique(q.values).size > 1]
+    ax.set_title(f"pull-off force vs vibration amplitude ({values.size} points)"
+                 + (f"\nalso varying between points: {', '.join(varying)}" if varying else ""),
+                 fontsize=10)
     ax.legend(fontsize=8)
     return fig
 
@@ -603,7 +882,7 @@ def radius_force_figure(result: ResultData, limit: int = MAX_HISTORIES):
     """Mean contact radius vs mean spring force through the test, one curve per point with a
     history; raw histories add the oscillating trace (thin) and its one-period average; the
     quasi-static JKR and Hertz curves for reference."""
-    points = _history_selection(result, limit)
+    points = _history_selection(result, limit, "radius_force")
     fig = _new_figure(figsize=(7.0, 5.0), layout="constrained")
     ax = fig.add_subplot()
     fs, fu = result.force_scale
@@ -639,7 +918,7 @@ def radius_force_figure(result: ResultData, limit: int = MAX_HISTORIES):
     if result.history_mode == "raw":
         title += ("\n(thin: raw samples; thick: one-period average)" if averaged else
                   "\n(raw samples; too sparse for period averages: lower output.raw_stride)")
-    ax.set_title(title, fontsize=10)
+    ax.set_title(result.title(title), fontsize=10)
     ax.legend(fontsize=7, loc="best")
     return fig
 
@@ -655,7 +934,8 @@ def _force_limits(ax, result, points, fs):
     return ((lo - pad) * fs, (hi + pad) * fs)
 
 
-def _history_selection(result: ResultData, limit: int) -> list[tuple[int, int]]:
+def _history_selection(result: ResultData, limit: int, kind: str) -> list[tuple[int, int]]:
+    result.require_product(kind)
     if not result.histories:
         raise MissingData("no histories in the file (run with --set output.histories=averaged "
                           "or raw)")
@@ -700,7 +980,7 @@ def time_history_figure(result: ResultData, limit: int = MAX_HISTORIES):
     """ā(t) (top) and F̄_k(t) (bottom) of the points with histories, with the protocol's
     events: vibration on, unloading start (attributes) and each point's pull-off
     (``t_pull_off``). Raw histories add the oscillating trace (thin)."""
-    points = _history_selection(result, limit)
+    points = _history_selection(result, limit, "history")
     fig = _new_figure(figsize=(7.5, 6.5), layout="constrained")
     ax_a, ax_f = fig.subplots(2, 1, sharex=True)
     ts, tu_ = result.time_scale
@@ -752,7 +1032,8 @@ def time_history_figure(result: ResultData, limit: int = MAX_HISTORIES):
     else:
         name = (time_label or "dimensionless time").replace(" (period centre)", "")
         ax_f.set_xlabel(_wrap(f"{name} [1]"))
-    ax_a.set_title("mean contact radius and spring reaction through the test", fontsize=10)
+    ax_a.set_title(result.title("mean contact radius and spring reaction through the test"),
+                   fontsize=10)
     ax_a.legend(fontsize=7, loc="best")
     ax_f.legend(fontsize=7, loc="upper left")
     return fig
@@ -770,6 +1051,7 @@ def preload_resonance_figure(result: ResultData):
     if result.attrs.get("study_kind") != "preload":
         raise MissingData("resonance curves need a preload-study file ([study] kind = "
                           "\"preload\")")
+    result.require_product("resonance")
     v = result.variables
     ratio = np.asarray(v["indentation_amplitude_ratio"].values, float)
     status = result.status()
@@ -815,9 +1097,9 @@ def preload_resonance_figure(result: ResultData):
     bottom.set_ylabel(_wrap(v["radius_amplitude_ratio"].label))
     bottom.set_xlabel(_wrap(result.frequency.label))
     left_out = int((~steady).sum())
-    top.set_title("preload study: steady oscillation amplitudes"
-                  + (f"\n({left_out} of {steady.size} points not periodic or detached: left "
-                     "out)" if left_out else ""), fontsize=10)
+    top.set_title(result.title("preload study: steady oscillation amplitudes"
+                               + (f"\n({left_out} of {steady.size} points not periodic or "
+                                  "detached: left out)" if left_out else "")), fontsize=10)
     top.legend(fontsize=7)
     return fig
 

@@ -262,10 +262,10 @@ def test_time_history_marks_the_protocol_events(files):
 def test_physical_runs_are_drawn_in_physical_units(files, tmp_path):
     data = plotting.load_result(files["physical"])
     assert data.physical
-    assert labels(plotting.pull_off_curves(data)) == {"vibration amplitude [um]",
+    assert labels(plotting.pull_off_curves(data)) == {"vibration amplitude [µm]",
                                                       "pull-off force [N]"}
     assert labels(plotting.enhancement_map(data)) == {
-        "vibration amplitude [um]", "vibration frequency [Hz]",
+        "vibration amplitude [µm]", "vibration frequency [Hz]",
         "pull-off enhancement over the JKR value 3/2 [1]"}
     assert labels(plotting.radius_force_figure(data)) == {
         "period-averaged spring reaction [N]", "period-averaged contact radius [mm]"}

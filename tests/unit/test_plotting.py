@@ -108,3 +108,221 @@ def test_a_history_group_without_index_attributes_is_not_guessed_from_its_name(t
     with h5py.File(path, "a") as f:
         del f["histories/a001_f001"].attrs["amplitude_index"]
     assert plotting.load_result(path).histories == {}
+
+
+# ------------------------------------------------------------------------------ format 2, N-D
+AMPLITUDE_UM = np.array([0.0, 20.0, 60.0])
+FREQUENCY_HZ = np.array([200.0, 300.0])
+V0_UM_PER_S = np.array([44.5, 89.0, 178.0])
+SCALES = {"scale_radius_m": 6.9e-4, "scale_force_N": 0.0383, "scale_time_s": 1 / 70.4,
+          "scale_indentation_m": 9.2e-6}
+
+
+def known_values(shape_order=("amplitude_um", "frequency_Hz", "v0_um_per_s")):
+    """pull_off_N = 1 + i + 10 j + 100 k at (amplitude i, frequency j, v0 k): every value says
+    where it came from; returned over the dimensions in ``shape_order``."""
+    i, j, k = np.meshgrid(np.arange(3), np.arange(2), np.arange(3), indexing="ij")
+    values = 1.0 + i + 10.0 * j + 100.0 * k
+    axes = ("amplitude_um", "frequency_Hz", "v0_um_per_s")
+    return np.transpose(values, [axes.index(d) for d in shape_order])
+
+
+def v2_file(path, order=("amplitude_um", "frequency_Hz", "v0_um_per_s"), histories=True):
+    """A physical 3-D file (3 amplitudes x 2 frequencies x 3 v0) as the format-2 writer lays
+    it out, its axes in ``order``."""
+    coords = {"amplitude_um": (AMPLITUDE_UM, "um", "vibration amplitude", "amplitude"),
+              "frequency_Hz": (FREQUENCY_HZ, "Hz", "vibration frequency", "frequency"),
+              "v0_um_per_s": (V0_UM_PER_S, "um/s", "Gent-Schultz reference crack speed",
+                              "v0")}
+    axes = [(name, *coords[name]) for name in order]
+    shape = tuple(coords[name][0].size for name in order)
+    pull_n = known_values(order)
+    force = SCALES["scale_force_N"]
+    hist = []
+    if histories:
+        for index in np.ndindex(*shape):
+            named = dict(zip(order, index))
+            if named["amplitude_um"] > 0:
+                gname = "p" + "_".join(str(i) for i in index)
+                hist.append((gname, index, averaged_history(10.0 * (1 + named["v0_um_per_s"]))))
+    return write_file(
+        path, axes,
+        {"pull_off": (pull_n / force, "1", "pull-off force / (pi R dgamma0)"),
+         "pull_off_N": (pull_n, "N", "pull-off force"),
+         "enhancement": (pull_n / force / 1.5, "1",
+                         "pull-off enhancement over the JKR value 3/2"),
+         "abar_before_unload": (np.full(shape, 2.6), "1", "mean contact radius / a_r"),
+         "t_pull_off": (np.full(shape, 25.0), "1", "time of the pull-off"),
+         "status": (np.ones(shape, np.int8), "1", "outcome")},
+        {"format_version": np.int64(2), "axes": " ".join(order), "grid_kind": "product",
+         "units_of_config": "physical", **SCALES,
+         **{k: v for k, v in DIMENSIONLESS.items() if k != "dimensionless_v0"}},
+        hist,
+        aux=[("amplitude", ("amplitude_um",), AMPLITUDE_UM / 9.2, "1", "X_b / delta_r"),
+             ("frequency", ("frequency_Hz",), FREQUENCY_HZ * 2 * np.pi / 70.4, "1",
+              "2 pi f / omega_n"),
+             ("v0", ("v0_um_per_s",), V0_UM_PER_S * 2e-5, "1", "v0 / (delta_r omega_n)")])
+
+
+def curves_of(fig) -> np.ndarray:
+    """The y-data of the pull-off curves (marker 'o'), one row per frequency."""
+    return np.array([ln.get_ydata() for ln in fig.axes[0].lines if ln.get_marker() == "o"
+                     and len(ln.get_xdata()) == AMPLITUDE_UM.size])
+
+
+def test_without_select_the_first_value_of_an_extra_axis_is_drawn_with_a_note(tmp_path):
+    data = plotting.load_result(v2_file(tmp_path / "nd.h5"))
+    assert data.selection == {"v0_um_per_s": (0, 44.5)}
+    assert data.notes == ["note: v0_um_per_s has 3 values; plotting v0_um_per_s = 44.5 "
+                          "(choose with --select v0_um_per_s=VALUE)"]
+    fig = plotting.pull_off_curves(data)
+    np.testing.assert_allclose(curves_of(fig), known_values()[:, :, 0].T)
+    assert fig.axes[0].get_title().splitlines()[-1] == "v0_um_per_s = 44.5"
+
+
+@pytest.mark.parametrize("order", [("amplitude_um", "frequency_Hz", "v0_um_per_s"),
+                                   ("v0_um_per_s", "amplitude_um", "frequency_Hz"),
+                                   ("frequency_Hz", "v0_um_per_s", "amplitude_um")])
+def test_the_selected_slice_reaches_every_figure(tmp_path, order):
+    data = plotting.load_result(v2_file(tmp_path / "nd.h5", order), {"v0_um_per_s": 95.0})
+    assert data.selection == {"v0_um_per_s": (1, 89.0)}
+    assert data.notes == ["note: v0_um_per_s = 95 is not on the grid; plotting the nearest, "
+                          "v0_um_per_s = 89"]
+    want = known_values()[:, :, 1]  # (amplitude, frequency) at v0 index 1
+    np.testing.assert_allclose(data.variables["pull_off_N"].values, want)
+    assert data.attr("dimensionless_v0") == pytest.approx(89.0 * 2e-5)
+    np.testing.assert_allclose(curves_of(plotting.pull_off_curves(data)), want.T)
+    fig = plotting.enhancement_map(data)
+    mesh = [c for c in fig.axes[0].collections if c.__class__.__name__ == "QuadMesh"][0]
+    np.testing.assert_allclose(mesh.get_array().reshape(2, 3),
+                               want.T / SCALES["scale_force_N"] / 1.5)
+    # histories of the slice only, placed by (amplitude, frequency) index
+    assert sorted(data.histories) == [(1, 0), (1, 1), (2, 0), (2, 1)]
+    assert {name.split("_")[order.index("v0_um_per_s")].lstrip("p")
+            for name in data.histories.values()} == {"1"}
+    fig = plotting.time_history_figure(data)
+    ends = {round(float(ln.get_xdata()[-1]) / SCALES["scale_time_s"], 6)
+            for ln in fig.axes[0].lines if len(ln.get_xdata()) == 50}
+    assert ends == {20.0}  # the histories of v0 index 1 end at t = 10 (1 + 1)
+    for fig in (fig, plotting.radius_force_figure(data), plotting.enhancement_map(data)):
+        assert "v0_um_per_s = 89" in fig.axes[0].get_title()
+
+
+@pytest.mark.parametrize("select, expected", [
+    ({"v0": 1.0}, "--select v0: not an axis of the file (did you mean v0_um_per_s?); "
+                  "the axes to choose from: v0_um_per_s"),
+    ({"amplitude_um": 20.0}, "--select amplitude_um: amplitude_um is an axis of every figure, "
+                             "not one to fix; the axes to choose from: v0_um_per_s"),
+])
+def test_selecting_what_is_not_an_extra_axis_is_refused(tmp_path, select, expected):
+    with pytest.raises(plotting.SelectionError) as info:
+        plotting.load_result(v2_file(tmp_path / "nd.h5"), select)
+    assert str(info.value) == f"{tmp_path / 'nd.h5'}: {expected}"
+
+
+def test_a_v1_file_has_no_axis_to_select(tmp_path):
+    with pytest.raises(plotting.SelectionError, match="no axis besides amplitude and "
+                                                      "frequency: drop --select"):
+        plotting.load_result(v1_file(tmp_path / "v1.h5"), {"v0": 1.0})
+
+
+def test_an_unknown_format_version_is_one_clear_error(tmp_path):
+    path = v1_file(tmp_path / "v3.h5")
+    with h5py.File(path, "a") as f:
+        f.attrs["format_version"] = np.int64(3)
+    with pytest.raises(plotting.PlotInputError, match="format_version = 3: this vibrosweep "
+                                                      "reads versions 1, 2"):
+        plotting.load_result(path)
+
+
+def points_file(path):
+    """A format-2 list of 5 scenes: amplitude_um, frequency_Hz, preload_mN over 'point'."""
+    amplitude = np.array([20.0, 0.0, 60.0, 20.0, 60.0])
+    frequency = np.array([200.0, 200.0, 200.0, 300.0, 300.0])
+    preload = np.array([-250.0, -250.0, -250.0, -250.0, -100.0])
+    pull_n = np.array([0.3, 0.25, 0.5, 0.28, 0.45])
+    write_file(path, [("point", np.arange(5), "1", "scene index", None)],
+               {"pull_off_N": (pull_n, "N", "pull-off force"),
+                "pull_off": (pull_n / 0.0383, "1", "pull-off force / (pi R dgamma0)"),
+                "status": (np.ones(5, np.int8), "1", "outcome")},
+               {"format_version": np.int64(2), "axes": "point", "grid_kind": "points",
+                "units_of_config": "physical", **SCALES})
+    with h5py.File(path, "a") as f:
+        for name, values, units, quantity in [
+                ("amplitude_um", amplitude, "um", "amplitude"),
+                ("frequency_Hz", frequency, "Hz", "frequency"),
+                ("preload_mN", preload, "mN", "preload"),
+                ("amplitude", amplitude / 9.2, "1", ""),
+                ("frequency", frequency * 2 * np.pi / 70.4, "1", "")]:
+            d = f.create_dataset(name, data=values)
+            d.attrs.update(units=units, long_name=name.replace("_", " "))
+            if quantity:
+                d.attrs["quantity"] = quantity
+            d.dims[0].attach_scale(f["point"])
+    return path, amplitude, frequency, pull_n
+
+
+def test_a_list_of_points_draws_pull_off_markers_per_frequency(tmp_path):
+    path, amplitude, frequency, pull_n = points_file(tmp_path / "points.h5")
+    data = plotting.load_result(path)
+    assert data.grid_kind == "points"
+    fig = plotting.pull_off_curves(data)
+    ax = fig.axes[0]
+    marks = {ln.get_label(): (list(ln.get_xdata()), list(ln.get_ydata())) for ln in ax.lines
+             if ln.get_marker() == "o" and ln.get_linestyle() == "None" and len(ln.get_xdata())}
+    assert marks == {"f = 200 Hz": ([0.0, 20.0, 60.0], [0.25, 0.3, 0.5]),
+                     "f = 300 Hz": ([20.0, 60.0], [0.28, 0.45])}
+    assert "also varying between points: preload_mN" in ax.get_title()
+    for figure in (plotting.enhancement_map, plotting.radius_force_figure,
+                   plotting.time_history_figure):
+        with pytest.raises(plotting.MissingData, match="needs a product grid"):
+            figure(data)
+
+
+# ------------------------------------------------------------------------------ the command
+def invoke_plot(*args):
+    from click.testing import CliRunner
+
+    from vibrosweep.cli_plot import plot
+    return CliRunner().invoke(plot, [str(a) for a in args], catch_exceptions=False)
+
+
+def test_plot_select_draws_the_slice_and_notes_only_what_it_chose(tmp_path):
+    path = v2_file(tmp_path / "nd.h5")
+    noted = invoke_plot(path, "-o", tmp_path, "--kind", "pull_off")
+    assert noted.exit_code == 0, noted.output
+    assert noted.stderr.splitlines() == [
+        "note: v0_um_per_s has 3 values; plotting v0_um_per_s = 44.5 (choose with --select "
+        "v0_um_per_s=VALUE)"]
+    chosen = invoke_plot(path, "-o", tmp_path, "--kind", "pull_off", "--select",
+                         "v0_um_per_s=178")
+    assert chosen.exit_code == 0 and chosen.stderr == ""
+    quiet = invoke_plot(path, "-o", tmp_path, "--kind", "pull_off", "-q")
+    assert quiet.exit_code == 0 and quiet.stderr == ""
+    assert quiet.stdout.split() == [str(tmp_path / "nd_pull_off.png")]
+
+
+@pytest.mark.parametrize("select, expected", [
+    ("modulus_MPa=4.5", "--select modulus_MPa: not an axis of the file; the axes to choose "
+                        "from: v0_um_per_s"),
+    ("frequency_Hz=200", "--select frequency_Hz: frequency_Hz is an axis of every figure"),
+    ("v0_um_per_s", "--select 'v0_um_per_s': must be KEY=VALUE"),
+    ("v0_um_per_s=fast", "--select v0_um_per_s=fast: 'fast' is not a number"),
+])
+def test_plot_select_of_no_extra_axis_is_exit_2_in_one_line(tmp_path, select, expected):
+    result = invoke_plot(v2_file(tmp_path / "nd.h5"), "-o", tmp_path, "--select", select)
+    assert result.exit_code == 2
+    assert expected in result.stderr, result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert not list(tmp_path.glob("*.png"))
+
+
+def test_plot_of_a_points_file_says_which_kinds_need_a_product_grid(tmp_path):
+    path, *_ = points_file(tmp_path / "points.h5")
+    result = invoke_plot(path, "-o", tmp_path)
+    assert result.exit_code == 0, result.output
+    assert result.stdout.split() == [str(tmp_path / "points_pull_off.png")]
+    lines = result.stderr.splitlines()
+    assert [line.split(":")[1].strip() for line in lines] == [
+        "map skipped", "radius_force skipped", "history skipped"]
+    assert all("needs a product grid" in line for line in lines)

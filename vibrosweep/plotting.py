@@ -607,25 +607,51 @@ def _kind_of_history(columns: dict) -> str:
     return "raw" if "radius" in columns else "averaged"
 
 
-def _jkr_hertz(ax, radius_max: float, result: ResultData):
-    """Draw the quasi-static JKR (G = 1) and Hertz curves up to ``radius_max`` [-]."""
+def _jkr_hertz(ax, force_min: float, result: ResultData) -> float:
+    """Draw the quasi-static JKR (G = 1) and Hertz curves from ã = 0 down to the force
+    ``force_min`` [-] (the most compressive force of the drawn histories, the preload; the
+    curves fall monotonically there), so that they end inside the axes instead of being cut
+    by them; returns the largest radius drawn [-]."""
     fs, _ = result.force_scale
     rs, _ = result.radius_scale
-    a = np.linspace(0.0, radius_max, 400)[1:]
-    _, f_jkr = companion.jkr_curve(a)
-    _, f_hertz = companion.hertz_curve(a)
-    ax.plot(f_jkr * fs, a * rs, color="0.25", lw=1.2, ls="--", label="JKR, quasi-static (G = 1)")
-    ax.plot(f_hertz * fs, a * rs, color="0.55", lw=1.0, ls=":", label="Hertz (no adhesion)")
+    f_end = min(float(force_min), 0.0)
+    a = np.linspace(0.0, abs(f_end) ** (1 / 3) + 2.0, 4001)[1:]
+    largest = 0.0
+    for curve, style in ((companion.jkr_curve, dict(color="0.25", lw=1.2, ls="--",
+                                                    label="JKR, quasi-static (G = 1)")),
+                         (companion.hertz_curve, dict(color="0.55", lw=1.0, ls=":",
+                                                      label="Hertz (no adhesion)"))):
+        _, force = curve(a)
+        below = np.flatnonzero(force < f_end)
+        n = int(below[0]) if below.size else a.size
+        # end exactly at f_end: interpolate the radius between the last sample above it and
+        # the first below
+        radius, force = a[:n], force[:n]
+        if below.size and n > 0:
+            f0, f1 = force[-1], curve(a[n:n + 1])[1][0]
+            radius = np.append(radius, a[n - 1] + (a[n] - a[n - 1]) * (f0 - f_end) / (f0 - f1))
+            force = np.append(force, f_end)
+        ax.plot(force * fs, radius * rs, **style)
+        largest = max(largest, float(radius[-1]) if radius.size else 0.0)
+    return largest
 
 
 # ============================================================================ 1. the map
 def enhancement_map(result: ResultData):
-    """Enhancement F̄_po/(3/2) over amplitude × frequency, log colour scale, labelled contours,
-    with the linear contact resonance drawn over it.
+    """Enhancement F̄_po/(3/2) over amplitude × frequency: one cell per grid point, coloured on
+    a log scale (and its value written in it on grids up to ANNOTATE_CELLS cells a side), with
+    the linear contact resonance drawn over it.
+
+    Each point is the centre of its cell, which spans halfway to the neighbouring points; the
+    axes end where the outer cells do (ticks only over the points' range, at the points on
+    small grids). The cells are the only representation of the values (no interpolated contours,
+    which on a coarse grid disagree with the cells).
 
     The resonance is the locus f = f_nc(ā) with f_nc = sqrt(k_c(ā)/k) (MODEL.md §4.2) and ā the
-    point's ``abar_before_unload`` (the contact stiffened by the vibration), plus the
-    resonance at the preload radius as a dashed line (both only where inside the map).
+    point's ``abar_before_unload`` (the contact stiffened by the vibration): along each
+    amplitude, the frequency where f − f_nc(ā) changes sign (linear interpolation between the
+    grid points), marked and joined across amplitudes; plus the resonance at the preload
+    radius as a dashed line (both only where inside the map, else the title says where).
     Points without a pull-off (detached at onset, time limit, failures, pending) are blank
     and marked.
     """
@@ -645,6 +671,7 @@ def enhancement_map(result: ResultData):
                                               result.status().ravel()})) + ")")
     from matplotlib.colors import LogNorm
     from matplotlib.lines import Line2D
+    from matplotlib.ticker import FuncFormatter
     fig = _new_figure(figsize=(7.0, 5.0), layout="constrained")
     ax = fig.add_subplot()
     x, y = np.asarray(a_ax.values, float), np.asarray(f_ax.values, float)
@@ -653,44 +680,53 @@ def enhancement_map(result: ResultData):
     if hi <= lo * 1.0001:
         lo, hi = lo / 1.5, hi * 1.5
     norm = LogNorm(vmin=lo, vmax=hi)
-    mesh = ax.pcolormesh(x, y, z, norm=norm, shading="nearest", cmap="viridis")
+    x_edges, y_edges = cell_edges(x), cell_edges(y)
+    mesh = ax.pcolormesh(x_edges, y_edges, z, norm=norm, shading="flat", cmap="viridis")
     cbar = fig.colorbar(mesh, ax=ax)
     cbar.set_label(_wrap(enh.label, 40))
-    from matplotlib.ticker import FuncFormatter
     plain = FuncFormatter(lambda v, _: f"{v:.3g}")
     cbar.formatter = plain
     cbar.minorformatter = plain
     cbar.update_ticks()
+    if max(x.size, y.size) <= ANNOTATE_CELLS:
+        cmap = mesh.get_cmap()
+        for i, j in zip(*np.nonzero(good)):
+            r, g, b, _ = cmap(norm(values[i, j]))
+            ax.annotate(f"{values[i, j]:.3g}", (x[i], y[j]), xytext=(0, 6),
+                        textcoords="offset points", ha="center", va="bottom", fontsize=7,
+                        color="black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white")
     handles = []
-    if good.sum() >= 4 and np.count_nonzero(good.any(axis=1)) >= 2 and \
-            np.count_nonzero(good.any(axis=0)) >= 2:
-        levels = _log_levels(lo, hi)
-        if levels.size:
-            cs = ax.contour(x, y, z, levels=levels, colors="white", linewidths=0.8, norm=norm)
-            ax.clabel(cs, fmt=lambda v: f"{v:.3g}", fontsize=8)
     # the contact resonance, f_nc = sqrt(k_c(ā)/k) at each point's ā before unloading
     notes = []
+    unit = f_ax.unit_suffix
     k = result.attr("dimensionless_k")
     abar = result.variables.get("abar_before_unload")
     if abar is not None and math.isfinite(k):
         fnc = result.frequency_to_axis(companion.resonance_frequency(
             np.asarray(abar.values, float), k))
-        gap = y[None, :] - fnc  # > 0 above the resonance
-        if np.isfinite(gap).sum() >= 4 and np.nanmin(gap) < 0 < np.nanmax(gap):
-            ax.contour(x, y, np.ma.masked_invalid(gap).T, levels=[0.0], colors="red",
-                       linewidths=1.5)
-            handles.append(Line2D([], [], color="red", lw=1.5,
-                                  label="f = f_nc(ā before unloading), linear resonance"))
+        crossings = resonance_crossings(x, y, fnc)
+        if crossings:
+            ax.plot(*zip(*crossings), color="red", lw=1.0, marker="D", ms=6, mec="white",
+                    mew=0.8, zorder=4, label="f = f_nc(ā before unloading), linear resonance "
+                                             "(between grid points)")
+            handles.append(ax.lines[-1])
+            below = good & (y[None, :] < fnc)
+            if below.any():  # which side of it each point is: the points below, ringed
+                ii, jj = np.nonzero(below)
+                ring, = ax.plot(x[ii], y[jj], ls="", marker="o", ms=7, mfc="none",
+                                mec="red", mew=1.0, zorder=4,
+                                label="driven below its resonance, f < f_nc(ā)")
+                handles.append(ring)
         elif np.isfinite(fnc).any():
             lo_f, hi_f = float(np.nanmin(fnc)), float(np.nanmax(fnc))
-            side = "below" if hi_f < y.min() else "above" if lo_f > y.max() else "within"
+            side = ("below the map" if hi_f < y.min() else "above the map" if lo_f > y.max()
+                    else "not crossed along any amplitude")
             span = f"{lo_f:.4g}" if hi_f - lo_f < 1e-3 * hi_f else f"{lo_f:.4g}–{hi_f:.4g}"
-            notes.append(f"f_nc(ā before unloading) = {span} ({side} the map)")
+            notes.append(f"f_nc(ā before unloading) = {span}{unit} ({side})")
     preload = result.attr("dimensionless_preload")
     if math.isfinite(k) and math.isfinite(preload) and preload < JKR_PULL_OFF:
         f0 = float(result.frequency_to_axis(companion.resonance_frequency(
             companion.preload_radius(preload), k)))
-        unit = "" if result.frequency.units == "1" else f" {result.frequency.units}"
         if y.min() <= f0 <= y.max():
             ax.axhline(f0, color="red", ls="--", lw=1.0)
             handles.append(Line2D([], [], color="red", ls="--", lw=1.0,
@@ -701,8 +737,6 @@ def enhancement_map(result: ResultData):
     note = "; ".join(notes)
     ax.scatter(np.repeat(x, y.size)[good.ravel()], np.tile(y, x.size)[good.ravel()], s=6,
                color="white", edgecolors="none", zorder=3)
-    if x.min() >= 0 and ax.get_xlim()[0] < 0:  # no negative amplitudes on the axis
-        ax.set_xlim(left=x.min() - 0.02 * (x.max() - x.min()))
     bad = ~good
     if bad.any():
         ii, jj = np.nonzero(bad)
@@ -711,6 +745,10 @@ def enhancement_map(result: ResultData):
                               label="no pull-off (" + ", ".join(sorted(
                                   {Status(int(s)).label.replace("_", " ")
                                    for s in result.status()[bad]})) + ")"))
+    ax.set_xlim(x_edges[0], x_edges[-1])
+    ax.set_ylim(y_edges[0], y_edges[-1])
+    _grid_ticks(ax.xaxis, x, (x_edges[0], x_edges[-1]))
+    _grid_ticks(ax.yaxis, y, (y_edges[0], y_edges[-1]))
     ax.set_xlabel(_wrap(a_ax.label))
     ax.set_ylabel(_wrap(f_ax.label))
     ax.set_title(result.title("pull-off enhancement" + (f"\n{_wrap(note, 80)}" if note else "")),
@@ -720,17 +758,54 @@ def enhancement_map(result: ResultData):
     return fig
 
 
-def _log_levels(lo: float, hi: float) -> np.ndarray:
-    """Contour levels 1, 2, 5 × 10^n strictly inside (lo, hi)."""
-    out = []
-    for e in range(math.floor(math.log10(lo)) - 1, math.ceil(math.log10(hi)) + 1):
-        for m in (1.0, 2.0, 5.0):
-            v = m * 10.0 ** e
-            if lo < v < hi:
-                out.append(v)
-    if len(out) < 2:  # a narrow range: geometric levels
-        out = list(np.geomspace(lo, hi, 6)[1:-1])
-    return np.array(out)
+#: Cells get their value written in them when the map has at most this many a side.
+ANNOTATE_CELLS = 12
+
+
+def cell_edges(points) -> np.ndarray:
+    """Edges of the cells around sorted grid points (at least 2): halfway between
+    neighbours, and as far beyond the outermost points as the neighbouring half-gap, so that
+    every point is the centre of its cell."""
+    v = np.asarray(points, dtype=float)
+    mid = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+
+
+def _grid_ticks(axis, points, limits):
+    """Ticks at the grid points on a small grid, else the automatic ones; never outside the
+    points' range (the outer half-cells hold no value: no tick at a negative amplitude)."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter
+    v = np.asarray(points, dtype=float)
+    if v.size <= ANNOTATE_CELLS:
+        ticks = v
+    else:
+        ticks = [t for t in axis.get_major_locator().tick_values(*limits)
+                 if v.min() - 1e-9 * abs(v.min()) <= t <= v.max() + 1e-9 * abs(v.max())]
+    axis.set_major_locator(FixedLocator(ticks))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.4g}"))
+
+
+def resonance_crossings(amplitudes, frequencies, fnc) -> list[tuple[float, float]]:
+    """Points (X, f) of the locus f = f_nc(ā): where f − f_nc changes sign between two
+    neighbouring grid points, along a frequency column or along an amplitude row (linear
+    interpolation; a grid point exactly on it counts once), sorted by amplitude, then f.
+
+    amplitudes, frequencies : the grid's axes; fnc : f_nc(ā) at every point, same units as f.
+    """
+    x = np.asarray(amplitudes, dtype=float)
+    f = np.asarray(frequencies, dtype=float)
+    gap = f[None, :] - np.asarray(fnc, dtype=float)  # > 0 above the resonance
+    found = {(float(x[i]), float(f[j])) for i, j in zip(*np.nonzero(gap == 0.0))}
+    for axis in (0, 1):
+        g0 = gap[:-1, :] if axis == 0 else gap[:, :-1]
+        g1 = gap[1:, :] if axis == 0 else gap[:, 1:]
+        for i, j in zip(*np.nonzero(np.isfinite(g0) & np.isfinite(g1) & (g0 * g1 < 0))):
+            t = g0[i, j] / (g0[i, j] - g1[i, j])
+            if axis == 0:  # along amplitude, at frequency j
+                found.add((float(x[i] + t * (x[i + 1] - x[i])), float(f[j])))
+            else:  # along frequency, at amplitude i
+                found.add((float(x[i]), float(f[j] + t * (f[j + 1] - f[j]))))
+    return sorted(found)
 
 
 # ============================================================================ 2. pull-off curves
@@ -907,13 +982,17 @@ def radius_force_figure(result: ResultData, limit: int = MAX_HISTORIES):
             averaged += 1
         elif color is not None:
             ax.plot([], [], color=color, label=result.point_label(i, j) + " (raw)")
-    _jkr_hertz(ax, max(a_max * 1.05, 2.0), result)
+    f_lo, f_hi = _force_range(result, points)
+    a_max = max(a_max, _jkr_hertz(ax, f_lo, result))
     if labels is None:  # raw only, too sparse to average
         labels = ("spring reaction F_k", "contact radius a")
     ax.set_xlabel(_wrap(f"{labels[0]} [{fu}]"))
     ax.set_ylabel(_wrap(f"{labels[1]} [{ru}]"))
-    ax.set_xlim(_force_limits(ax, result, points, fs))
-    ax.set_ylim(0.0, max(a_max * 1.05, 2.0) * rs)
+    # the histories, the JKR pull-off (3/2) and the reference curves' ends, with a margin
+    lo, hi = min(f_lo, 0.0), max(f_hi, JKR_PULL_OFF)
+    pad = 0.05 * (hi - lo)
+    ax.set_xlim((lo - pad) * fs, (hi + pad) * fs)
+    ax.set_ylim(0.0, a_max * 1.05 * rs)
     title = "contact radius vs spring force through the test"
     if result.history_mode == "raw":
         title += ("\n(thin: raw samples; thick: one-period average)" if averaged else
@@ -923,15 +1002,14 @@ def radius_force_figure(result: ResultData, limit: int = MAX_HISTORIES):
     return fig
 
 
-def _force_limits(ax, result, points, fs):
+def _force_range(result, points) -> tuple[float, float]:
+    """The smallest and largest spring force of the drawn histories [-]."""
     lo, hi = math.inf, -math.inf
     for i, j in points:
         cols = result.history(i, j)
         f = cols.get("mean_spring_force", cols.get("spring_force")).values
         lo, hi = min(lo, float(np.nanmin(f))), max(hi, float(np.nanmax(f)))
-    hi = max(hi, JKR_PULL_OFF)
-    pad = 0.05 * (hi - lo)
-    return ((lo - pad) * fs, (hi + pad) * fs)
+    return lo, hi
 
 
 def _history_selection(result: ResultData, limit: int, kind: str) -> list[tuple[int, int]]:

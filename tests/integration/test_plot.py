@@ -7,6 +7,7 @@ as Figure objects (axes, artists, labels), not as pixels.
 """
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -167,7 +168,11 @@ def test_enhancement_map(files):
     mesh = [c for c in ax.collections if c.__class__.__name__ == "QuadMesh"][0]
     assert mesh.norm.__class__.__name__ == "LogNorm"
     assert np.ma.count(mesh.get_array()) == 6  # every point detached
-    assert ax.texts, "labelled contours"
+    # one representation: the cells, each with its value written in it; no contours
+    assert not [c for c in ax.collections if "Contour" in type(c).__name__]
+    values = np.asarray(data.variables["enhancement"].values)
+    assert sorted(t.get_text().strip() for t in ax.texts) == sorted(
+        f"{v:.3g}" for v in values.ravel())
     # the study's resonance (6.19 at the preload, up to ~8 with the vibrated radius) lies
     # below this map's frequencies: said in the title, not drawn
     assert "f_nc at the preload radius = 6.189 (below the map)" in ax.get_title()
@@ -182,6 +187,15 @@ def test_map_on_a_map_that_crosses_the_resonance_draws_its_locus(files):
     texts = legend_texts(fig)
     assert any(t.startswith("f = f_nc(ā before unloading)") for t in texts)
     assert any(t.startswith("f_nc at the preload radius = 6.189") for t in texts)
+    # the locus is a line of marked points where f - f_nc(ā) changes sign between grid
+    # points, readable however few of them a small grid has
+    locus = [ln for ln in fig.axes[0].lines if ln.get_label().startswith("f = f_nc")][0]
+    assert locus.get_marker() == "D" and locus.get_markersize() >= 5
+    fnc = plotting.companion.resonance_frequency(
+        np.asarray(data.variables["abar_before_unload"].values), data.attr("dimensionless_k"))
+    want = plotting.resonance_crossings(data.amplitude.values, [4.0, 12.0], fnc)
+    assert want
+    np.testing.assert_allclose(np.column_stack([locus.get_xdata(), locus.get_ydata()]), want)
 
 
 def test_map_needs_pull_offs_and_a_2d_grid(files):
@@ -221,6 +235,27 @@ def test_radius_force_with_averaged_histories(files):
     assert "X = 0 (no vibration)" in texts and "X = 8, f = 25" in texts
     # one curve per stored history (the amplitude-0 copy has none) + JKR + Hertz
     assert len(fig.axes[0].lines) == len(data.histories) + 2 == 7
+
+
+@pytest.mark.parametrize("kind", ["averaged", "raw", "physical"])
+def test_radius_force_reference_curves_end_inside_the_axes(files, kind):
+    """The JKR and Hertz curves run from a = 0 to the most compressive force drawn (the
+    preload) and the axes hold them whole: nothing cut at the left edge."""
+    data = plotting.load_result(files[kind])
+    ax = plotting.radius_force_figure(data).axes[0]
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    curves = [ln for ln in ax.lines if ln.get_label() in ("JKR, quasi-static (G = 1)",
+                                                          "Hertz (no adhesion)")]
+    assert len(curves) == 2
+    drawn = [ln for ln in ax.lines if ln not in curves and len(ln.get_xdata())]
+    f_min = min(np.nanmin(ln.get_xdata()) for ln in drawn)
+    for ln in curves:
+        x, y = np.asarray(ln.get_xdata()), np.asarray(ln.get_ydata())
+        assert x0 < x.min() and x.max() < x1 and y0 <= y.min() and y.max() < y1
+        assert x.min() == pytest.approx(min(f_min, 0.0), rel=1e-9)
+    for ln in drawn:  # and every history whole
+        assert x0 < np.nanmin(ln.get_xdata()) and np.nanmax(ln.get_xdata()) < x1
+        assert np.nanmax(ln.get_ydata()) < y1
 
 
 def test_radius_force_with_raw_histories_adds_the_oscillating_trace(files):
@@ -269,6 +304,11 @@ def test_physical_runs_are_drawn_in_physical_units(files, tmp_path):
         "pull-off enhancement over the JKR value 3/2 [1]"}
     assert labels(plotting.radius_force_figure(data)) == {
         "period-averaged spring reaction [N]", "period-averaged contact radius [mm]"}
+    assert "X = 20 µm, f = 200 Hz" in legend_texts(plotting.radius_force_figure(data))
+    # the second resonance range of the map's title has its unit too
+    title = plotting.enhancement_map(data).axes[0].get_title().replace("\n", " ")
+    assert re.search(r"f_nc\(ā before unloading\) = [0-9.]+–[0-9.]+ Hz \(below the map\)",
+                     title), title
     fig = plotting.time_history_figure(data)
     assert fig.axes[1].get_xlabel() == "time [s]"
     assert "unloading starts (t = 0.1 s)" in legend_texts(fig)

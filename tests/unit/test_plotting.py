@@ -326,3 +326,43 @@ def test_plot_of_a_points_file_says_which_kinds_need_a_product_grid(tmp_path):
     assert [line.split(":")[1].strip() for line in lines] == [
         "map skipped", "radius_force skipped", "history skipped"]
     assert all("needs a product grid" in line for line in lines)
+
+
+# ------------------------------------------------------------------------------ the map
+def test_map_cells_of_an_uneven_grid_are_whole_and_centred_on_their_points(tmp_path):
+    path = v1_file(tmp_path / "uneven.h5", n_amplitude=4, n_frequency=4)
+    with h5py.File(path, "a") as f:
+        f["amplitude"][...] = [0.0, 1.0, 4.0, 8.0]
+        f["frequency"][...] = [4.0, 6.0, 10.0, 25.0]
+    ax = plotting.enhancement_map(plotting.load_result(path)).axes[0]
+    mesh = [c for c in ax.collections if type(c).__name__ == "QuadMesh"][0]
+    corners = mesh.get_coordinates()  # (rows + 1, columns + 1, 2)
+    np.testing.assert_allclose(corners[0, :, 0], [-0.5, 0.5, 2.5, 6.0, 10.0])
+    np.testing.assert_allclose(corners[:, 0, 1], [3.0, 5.0, 8.0, 17.5, 32.5])
+    assert ax.get_xlim() == (-0.5, 10.0) and ax.get_ylim() == (3.0, 32.5)
+    # ticks at the points, none at a negative amplitude
+    assert list(ax.get_xticks()) == [0.0, 1.0, 4.0, 8.0]
+    assert list(ax.get_yticks()) == [4.0, 6.0, 10.0, 25.0]
+
+
+def test_resonance_crossings_are_interpolated_along_both_axes():
+    """The quick start's f_nc(ā before unloading): the point (4, 10) lies just below its
+    resonance, its three neighbours above: the locus crosses between it and each of them."""
+    x, f = [0.0, 4.0, 8.0], [10.0, 16.62, 25.0]
+    fnc = np.array([[6.189, 6.189, 6.189], [10.016, 7.433, 7.163], [9.957, 8.715, 8.282]])
+    gap_0, gap_4, gap_8 = 10.0 - 6.189, 10.0 - 10.016, 10.0 - 9.957
+    gap_4_next = 16.62 - 7.433
+    np.testing.assert_allclose(plotting.resonance_crossings(x, f, fnc), [
+        (4.0 * gap_0 / (gap_0 - gap_4), 10.0),
+        (4.0, 10.0 + 6.62 * -gap_4 / (gap_4_next - gap_4)),
+        (4.0 + 4.0 * -gap_4 / (gap_8 - gap_4), 10.0)], rtol=1e-9)
+    assert plotting.resonance_crossings(x, f, np.full((3, 3), 5.0)) == []
+    assert plotting.resonance_crossings(x, f, np.full((3, 3), 16.62)) == [
+        (0.0, 16.62), (4.0, 16.62), (8.0, 16.62)]  # on grid points: each once
+
+
+def test_units_are_written_micrometres():
+    assert plotting.unit_text("um") == "µm" and plotting.unit_text("um/s") == "µm/s"
+    assert plotting.unit_text("1") == "1" and plotting.unit_text("mum") == "mum"
+    q = plotting.Quantity(np.zeros(1), "um", "vibration amplitude")
+    assert q.label == "vibration amplitude [µm]" and q.unit_suffix == " µm"

@@ -80,8 +80,11 @@ def plot(result, output_dir, fmt, measured, kinds, selections, quiet):
     if not quiet:
         for note in data.notes:
             click.echo(note, err=True)
+        grouped = {}  # one line per reason: "map, history skipped: …"
         for kind, why in reasons.items():
-            click.echo(f"{result}: {kind} skipped: {why}", err=True)
+            grouped.setdefault(why, []).append(kind)
+        for why, skipped in grouped.items():
+            click.echo(f"{result}: {', '.join(skipped)} skipped: {why}", err=True)
     if len(data.histories) > plotting.MAX_HISTORIES and not quiet and (
             {"radius_force", "history"} & set(figures)):
         click.echo(f"{result}: histories: drew {plotting.MAX_HISTORIES} of "

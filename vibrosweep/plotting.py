@@ -266,9 +266,9 @@ class ResultData:
     def require_product(self, kind: str) -> None:
         """MissingData for a figure that needs an amplitude × frequency product grid."""
         if self.grid_kind != "product":
-            raise MissingData(f"{kind} needs a product grid (amplitude x frequency); this file "
-                              f"is a list of {self.variables['status'].values.size} points "
-                              "(grid_kind = points): only pull_off is drawn for it")
+            raise MissingData("drawn on a product grid (amplitude x frequency) only; this "
+                              f"file is a list of {self.variables['status'].values.size} "
+                              "points (grid_kind = points): only pull_off is drawn for it")
 
     def status(self) -> np.ndarray:
         return np.asarray(self.variables["status"].values, dtype=int)
@@ -545,7 +545,7 @@ def read_measured(path, result: ResultData) -> Measured:
     if kind is None:
         raise PlotInputError(
             f"{path}: header {','.join(header)!r} needs the columns "
-            f"{','.join(MEASURED_COLUMNS['physical'][:3])} (um, Hz, N) or "
+            f"{','.join(MEASURED_COLUMNS['physical'][:3])} (µm, Hz, N) or "
             f"{','.join(MEASURED_COLUMNS['dimensionless'][:3])} (dimensionless)")
     cols = MEASURED_COLUMNS[kind]
     index = {c: header.index(c) for c in cols if c in header}
@@ -1140,7 +1140,7 @@ def preload_resonance_figure(result: ResultData):
     top, bottom = fig.subplots(2, 1, sharex=True)
     freq = np.asarray(result.frequency.values, float)
     amp = result.amplitude
-    ua = "" if amp.units == "1" else f" {amp.units}"
+    ua = amp.unit_suffix
     radius_ratio = np.asarray(v["radius_amplitude_ratio"].values, float)
     lin_spring = np.asarray(v["linear_indentation_amplitude_ratio_with_spring"].values, float)
     for i, a in enumerate(amp.values):

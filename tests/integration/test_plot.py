@@ -116,11 +116,11 @@ def test_a_file_without_histories_skips_those_figures_with_a_note(files, tmp_pat
     result = invoke_plot(files["none"], "-o", tmp_path)
     assert result.exit_code == 0, result.output
     assert [Path(p).name for p in result.stdout.split()] == ["none_map.png", "none_pull_off.png"]
-    notes = result.stderr.splitlines()
-    assert len(notes) == 2
-    for kind, line in zip(("radius_force", "history"), notes):
-        assert line.startswith(f"{files['none']}: {kind} skipped: no histories in the file")
-        assert "output.histories=averaged" in line
+    notes = result.stderr.splitlines()  # one line per reason
+    assert len(notes) == 1
+    assert notes[0].startswith(f"{files['none']}: radius_force, history skipped: no histories "
+                               "in the file")
+    assert "output.histories=averaged" in notes[0]
 
 
 def test_nothing_to_plot_is_exit_2_with_one_line(files, tmp_path):
@@ -403,6 +403,14 @@ def test_resonance_curves_of_a_preload_study(preload_file):
     np.testing.assert_allclose(measured[0].get_ydata(), np.asarray(
         data.variables["indentation_amplitude_ratio"].values)[0][
         np.asarray(data.status())[0] == 9])
+
+
+def test_resonance_legend_writes_micrometres(preload_file):
+    data = plotting.load_result(preload_file)
+    a = data.variables["amplitude"]
+    data.variables["amplitude"] = plotting.Quantity(a.values, "um", a.long_name, a.dims)
+    texts = legend_texts(plotting.make_figure("resonance", data))
+    assert "X = 0.05 µm" in texts and not [t for t in texts if " um" in t]
 
 
 def test_a_preload_study_has_no_pull_off_figures(preload_file, tmp_path):

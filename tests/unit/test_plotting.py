@@ -275,7 +275,7 @@ def test_a_list_of_points_draws_pull_off_markers_per_frequency(tmp_path):
     assert "also varying between points: preload_mN" in ax.get_title()
     for figure in (plotting.enhancement_map, plotting.radius_force_figure,
                    plotting.time_history_figure):
-        with pytest.raises(plotting.MissingData, match="needs a product grid"):
+        with pytest.raises(plotting.MissingData, match="on a product grid .* only"):
             figure(data)
 
 
@@ -322,10 +322,10 @@ def test_plot_of_a_points_file_says_which_kinds_need_a_product_grid(tmp_path):
     result = invoke_plot(path, "-o", tmp_path)
     assert result.exit_code == 0, result.output
     assert result.stdout.split() == [str(tmp_path / "points_pull_off.png")]
-    lines = result.stderr.splitlines()
-    assert [line.split(":")[1].strip() for line in lines] == [
-        "map skipped", "radius_force skipped", "history skipped"]
-    assert all("needs a product grid" in line for line in lines)
+    assert result.stderr.splitlines() == [
+        f"{path}: map, radius_force, history skipped: drawn on a product grid (amplitude x "
+        "frequency) only; this file is a list of 5 points (grid_kind = points): only pull_off "
+        "is drawn for it"]
 
 
 # ------------------------------------------------------------------------------ the map

@@ -108,7 +108,6 @@ class Quantity:
     units: str
     long_name: str
     dims: tuple = ()
-    quantity: str = ""  # the ``quantity`` attribute of an axis's coordinate (format 2)
 
     @property
     def label(self) -> str:
@@ -122,7 +121,7 @@ class Quantity:
 
     def scaled(self, factor: float, units: str) -> "Quantity":
         return Quantity(np.asarray(self.values, dtype=float) * factor, units, self.long_name,
-                        self.dims, self.quantity)
+                        self.dims)
 
 
 def _text(value) -> str:
@@ -131,8 +130,7 @@ def _text(value) -> str:
 
 def _quantity(dset, dims=()) -> Quantity:
     return Quantity(dset[()], _text(dset.attrs.get("units", "1")),
-                    _text(dset.attrs.get("long_name", dset.name.lstrip("/"))), tuple(dims),
-                    _text(dset.attrs.get("quantity", "")))
+                    _text(dset.attrs.get("long_name", dset.name.lstrip("/"))), tuple(dims))
 
 
 def _dims_of(dset) -> tuple | None:
@@ -195,7 +193,7 @@ class ResultData:
     models: dict = field(default_factory=dict)  # group name -> {name: Quantity} (companions)
     selection: dict = field(default_factory=dict)  # other axis -> (index, value, its Quantity)
     notes: list = field(default_factory=list)  # what was chosen for the user (stderr notes)
-    axes: tuple = ("amplitude", "frequency")  # every dimension of the file, in order
+    axes: tuple = ("amplitude", "frequency")  # the file's axes (config keys), in order
     grid_kind: str = "product"
     _cache: dict = field(default_factory=dict, repr=False)
 
@@ -211,12 +209,21 @@ class ResultData:
         return float(self.attrs.get(name, default))
 
     @property
+    def amplitude_name(self) -> str:
+        """The variable of the amplitude axis as drawn (``amplitude_um`` when physical)."""
+        return "amplitude_um" if self.physical else "amplitude"
+
+    @property
+    def frequency_name(self) -> str:
+        return "frequency_Hz" if self.physical else "frequency"
+
+    @property
     def amplitude(self) -> Quantity:
-        return self.variables["amplitude_um" if self.physical else "amplitude"]
+        return self.variables[self.amplitude_name]
 
     @property
     def frequency(self) -> Quantity:
-        return self.variables["frequency_Hz" if self.physical else "frequency"]
+        return self.variables[self.frequency_name]
 
     @property
     def model(self) -> str:
@@ -321,6 +328,7 @@ class _FileGrid:
     axes: dict  # dimension name -> Quantity (1-D)
     quantity: dict  # dimension name -> the dimensionless name it stands for
     kind: str  # "product" or "points"
+    keys: tuple = ()  # the config keys of the axes (format 2; of a points grid: its columns)
 
     def axis_of(self, quantity: str) -> str | None:
         return next((name for name, q in self.quantity.items() if q == quantity), None)
@@ -336,15 +344,18 @@ def _read_grid(file, path: Path, attrs: dict) -> _FileGrid:
         raise PlotInputError(f"{path}: format_version = {attrs.get('format_version')!r}: this "
                              f"vibrosweep reads versions {', '.join(map(str, FORMAT_VERSIONS))} "
                              "(a newer vibrosweep wrote it: upgrade)")
+    keys = ()
     if version == 1:
         names, kind = ("amplitude", "frequency"), "product"
     else:
-        names = tuple(str(attrs.get("axes", "")).split())
+        keys = tuple(str(attrs.get("axes", "")).split())
         kind = str(attrs.get("grid_kind", "product"))
-        if not names or kind not in ("product", "points"):
+        if not keys or kind not in ("product", "points"):
             raise PlotInputError(f"{path}: format_version 2 without a valid 'axes' and "
                                  f"'grid_kind' (axes = {attrs.get('axes')!r}, grid_kind = "
                                  f"{attrs.get('grid_kind')!r}); not a vibrosweep result file")
+        # a list of points has the one dimension 'point'; its keys are coordinates on it
+        names = ("point",) if kind == "points" else keys
     axes, quantity = {}, {}
     for name in names:
         dset = file.get(name)
@@ -353,7 +364,7 @@ def _read_grid(file, path: Path, attrs: dict) -> _FileGrid:
                                  "not a vibrosweep result file")
         axes[name] = _quantity(dset, (name,))
         quantity[name] = _text(dset.attrs.get("quantity", name))
-    return _FileGrid(axes, quantity, kind)
+    return _FileGrid(axes, quantity, kind, keys)
 
 
 def load_result(path, select=None) -> ResultData:
@@ -437,7 +448,7 @@ def _slice(path, attrs, grid, variables, histories, modes, models, select) -> Re
         kept = [d for d in q.dims if d not in chosen]
         order = sorted(range(len(kept)), key=lambda k: (amp, freq).index(kept[k]))
         return Quantity(np.transpose(values, order) if len(kept) > 1 else values, q.units,
-                        q.long_name, tuple(kept[k] for k in order), q.quantity)
+                        q.long_name, tuple(kept[k] for k in order))
 
     def cut_all(group: dict) -> dict:
         return {name: cut(q) for name, q in group.items()}
@@ -492,7 +503,7 @@ def _points_result(path, attrs, grid, variables, models, select) -> ResultData:
         key = next(iter(select))
         raise SelectionError(f"{path}: --select {key}: the file is a list of points "
                              "(grid_kind = points), with no axes to fix: drop --select")
-    result = ResultData(path, attrs, variables, {}, None, models, axes=tuple(grid.axes),
+    result = ResultData(path, attrs, variables, {}, None, models, axes=grid.keys,
                         grid_kind="points")
     try:
         result.amplitude, result.frequency  # noqa: B018  (both must be there)
@@ -896,9 +907,9 @@ def _points_pull_off(result: ResultData, measured: Measured | None):
         _overlay_measured(ax, measured, freqs, colors, uf)
     ax.set_xlabel(_wrap(result.amplitude.label))
     ax.set_ylabel(_wrap(result.pull_off.label))
-    varying = [name for name, q in result.variables.items()
-               if q.dims == ("point",) and q.quantity not in ("", "amplitude", "frequency")
-               and np.unique(q.values).size > 1]
+    varying = [name for name in result.axes if name in result.variables
+               and name not in (result.amplitude_name, result.frequency_name)
+               and np.unique(result.variables[name].values).size > 1]
     ax.set_title(f"pull-off force vs vibration amplitude ({values.size} points)"
                  + (f"\nalso varying between points: {', '.join(varying)}" if varying else ""),
                  fontsize=10)

@@ -236,7 +236,9 @@ def test_an_unknown_format_version_is_one_clear_error(tmp_path):
 
 
 def points_file(path):
-    """A format-2 list of 5 scenes: amplitude_um, frequency_Hz, preload_mN over 'point'."""
+    """A format-2 list of 5 scenes as the writer lays it out: the one dimension 'point'
+    (scale of indices), the keys amplitude_um, frequency_Hz, preload_mN (listed in 'axes')
+    and the dimensionless values that vary as coordinates over it."""
     amplitude = np.array([20.0, 0.0, 60.0, 20.0, 60.0])
     frequency = np.array([200.0, 200.0, 200.0, 300.0, 300.0])
     preload = np.array([-250.0, -250.0, -250.0, -250.0, -100.0])
@@ -245,19 +247,17 @@ def points_file(path):
                {"pull_off_N": (pull_n, "N", "pull-off force"),
                 "pull_off": (pull_n / 0.0383, "1", "pull-off force / (pi R dgamma0)"),
                 "status": (np.ones(5, np.int8), "1", "outcome")},
-               {"format_version": np.int64(2), "axes": "point", "grid_kind": "points",
+               {"format_version": np.int64(2), "axes": "amplitude_um frequency_Hz preload_mN",
+                "grid_kind": "points",
                 "units_of_config": "physical", **SCALES})
     with h5py.File(path, "a") as f:
-        for name, values, units, quantity in [
-                ("amplitude_um", amplitude, "um", "amplitude"),
-                ("frequency_Hz", frequency, "Hz", "frequency"),
-                ("preload_mN", preload, "mN", "preload"),
-                ("amplitude", amplitude / 9.2, "1", ""),
-                ("frequency", frequency * 2 * np.pi / 70.4, "1", "")]:
+        for name, values, units in [
+                ("amplitude_um", amplitude, "um"), ("frequency_Hz", frequency, "Hz"),
+                ("preload_mN", preload, "mN"), ("amplitude", amplitude / 9.2, "1"),
+                ("frequency", frequency * 2 * np.pi / 70.4, "1"),
+                ("preload", preload / 38.2, "1")]:
             d = f.create_dataset(name, data=values)
             d.attrs.update(units=units, long_name=name.replace("_", " "))
-            if quantity:
-                d.attrs["quantity"] = quantity
             d.dims[0].attach_scale(f["point"])
     return path, amplitude, frequency, pull_n
 

@@ -423,3 +423,67 @@ def test_a_preload_study_has_no_pull_off_figures(preload_file, tmp_path):
     assert "pull_off: the preload results have no pull-off" in asked.output
     other = invoke_plot(preload_file, "-o", tmp_path, "--kind", "resonance", "--kind", "map")
     assert other.exit_code == 0 and "map skipped" in other.stderr
+
+
+# ------------------------------------------------------------------------------ N-D files
+@pytest.fixture(scope="module")
+def nd_files(tmp_path_factory) -> dict:
+    """Files of the format-2 writer: a physical 2 x 2 x 2 grid over amplitude_um,
+    frequency_Hz and v0_um_per_s (v0 first, to test the axis order), and a points list."""
+    folder = tmp_path_factory.mktemp("nd")
+    text = physical_config(folder / "nd.toml").read_text()
+    text = text.replace("[grid]", "[grid]\nv0_um_per_s = [44.5, 178.0]")
+    (folder / "nd.toml").write_text(text)
+    (folder / "scenes.csv").write_text("amplitude_um,frequency_Hz,preload_mN\n0,200,-250\n"
+                                       "20,200,-250\n20,300,-150\n", encoding="utf-8")
+    points = physical_config(folder / "points.toml").read_text()
+    points = points[:points.index("[grid]")] + '[grid]\npoints = "scenes.csv"\n'
+    (folder / "points.toml").write_text(points)
+    return {"nd": run_sweep(folder / "nd.toml", folder / "nd.h5", "output.histories=averaged"),
+            "points": run_sweep(folder / "points.toml", folder / "points.h5")}
+
+
+def test_a_selected_slice_of_a_written_3d_file_is_what_the_figures_draw(nd_files, tmp_path):
+    xr = pytest.importorskip("xarray")
+    path = nd_files["nd"]
+    data = plotting.load_result(path, {"v0_um_per_s": 170.0})
+    assert data.selection == {"v0_um_per_s": (1, 178.0)}
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        want = ds.pull_off_N.sel(v0_um_per_s=178.0).transpose("amplitude_um", "frequency_Hz")
+        want = want.values
+        other = ds.pull_off_N.sel(v0_um_per_s=44.5).transpose("amplitude_um", "frequency_Hz")
+        assert not np.allclose(want, other.values)  # the slices differ: the test can fail
+    ax = plotting.pull_off_curves(data).axes[0]
+    curves = [ln.get_ydata() for ln in ax.lines if ln.get_marker() == "o"
+              and len(ln.get_xdata()) == 2]
+    np.testing.assert_allclose(np.array(curves).T, want)
+    assert ax.get_title().endswith("\nv0_um_per_s = 178")
+    assert data.attr("dimensionless_v0") == pytest.approx(
+        178.0 / 44.5 * plotting.load_result(path).attr("dimensionless_v0"))
+    # the histories of that slice only, each the point's own
+    assert sorted(data.histories) == [(0, 0), (1, 0), (1, 1)]
+    for (i, j), name in data.histories.items():
+        assert name.startswith("p1_")  # v0 is the first axis
+    result = invoke_plot(path, "-o", tmp_path, "--select", "v0_um_per_s=178")
+    assert result.exit_code == 0, result.output
+    assert result.stderr == ""
+    assert [Path(p).name for p in result.stdout.split()] == [
+        "nd_map.png", "nd_pull_off.png", "nd_radius_force.png", "nd_history.png"]
+    noted = invoke_plot(path, "-o", tmp_path, "--kind", "map")
+    assert noted.stderr.splitlines() == [
+        "note: v0_um_per_s has 2 values; plotting v0_um_per_s = 44.5 (choose with --select "
+        "v0_um_per_s=VALUE)"]
+
+
+def test_a_written_points_file_draws_pull_off_markers(nd_files, tmp_path):
+    data = plotting.load_result(nd_files["points"])
+    assert data.grid_kind == "points"
+    ax = plotting.pull_off_curves(data).axes[0]
+    marks = {ln.get_label(): list(ln.get_xdata()) for ln in ax.lines
+             if ln.get_marker() == "o" and len(ln.get_xdata())}
+    assert marks == {"f = 200 Hz": [0.0, 20.0], "f = 300 Hz": [20.0]}
+    assert "also varying between points: preload_mN" in ax.get_title()
+    result = invoke_plot(nd_files["points"], "-o", tmp_path)
+    assert result.exit_code == 0
+    assert [Path(p).name for p in result.stdout.split()] == ["points_pull_off.png"]
+    assert len(result.stderr.splitlines()) == 1 and "product grid" in result.stderr

@@ -10,11 +10,19 @@ Axis labels are ``long_name [units]`` from the file's attributes. When the run w
 (``units_of_config = "physical"`` with the ``scale_*`` attributes), the axes are the physical
 coordinates (``amplitude_um``, ``frequency_Hz``, ``pull_off_N``) and the histories are
 converted with the stored scales: radius × a_r in mm, force × π R Δγ0 in N, time × 1/ω_n in s.
+Units stored as ``um`` are written ``µm``.
+
+Files of format version 1 (axes ``amplitude``, ``frequency``) and 2 (one dimension per swept
+key, ``format_version``/``axes``/``grid_kind`` attributes) are read. An N-D file is drawn as
+one amplitude × frequency slice: :func:`load_result`'s ``select`` fixes the other axes (first
+value by default, with a note); the amplitude and frequency axes are the dimensions whose
+``quantity`` attribute says so. A ``points`` file gets ``pull_off`` only.
 
 Figure kinds (:data:`FIGURES`):
 
-- ``map``          enhancement over amplitude × frequency (log colour scale, labelled contours)
-                   with the linear contact resonance f_nc = sqrt(k_c(ā)/k) drawn over it;
+- ``map``          enhancement over amplitude × frequency (one cell per point, log colour
+                   scale, values written in the cells) with the linear contact resonance
+                   f_nc = sqrt(k_c(ā)/k) marked over it;
 - ``pull_off``     pull-off vs amplitude, one curve per frequency, measured points overlaid;
 - ``radius_force`` mean contact radius vs mean spring force through the test, with the raw
                    oscillating trace when the file has raw histories, JKR and Hertz curves;
@@ -1221,4 +1229,5 @@ __all__ = ["KINDS", "FIGURES", "MAX_HISTORIES", "MissingData", "PlotInputError",
            "MatplotlibMissing", "Quantity", "ResultData", "Measured", "MEASURED_COLUMNS",
            "require_matplotlib", "default_kinds", "load_result", "read_measured", "enhancement_map",
            "pull_off_curves", "radius_force_figure", "time_history_figure",
-           "preload_resonance_figure", "make_figure"]
+           "preload_resonance_figure", "make_figure", "SelectionError", "FORMAT_VERSIONS",
+           "unit_text", "cell_edges", "resonance_crossings"]

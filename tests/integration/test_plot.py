@@ -86,7 +86,8 @@ def legend_texts(fig) -> list[str]:
 def test_help_names_every_option():
     result = invoke_plot("--help")
     assert result.exit_code == 0
-    for option in ("RESULT", "--output-dir", "--format", "--measured", "--kind", "--quiet"):
+    for option in ("RESULT", "--output-dir", "--format", "--measured", "--kind", "--select",
+                   "--quiet"):
         assert option in result.stdout
     assert result.stderr == ""
 
@@ -428,11 +429,13 @@ def test_a_preload_study_has_no_pull_off_figures(preload_file, tmp_path):
 # ------------------------------------------------------------------------------ N-D files
 @pytest.fixture(scope="module")
 def nd_files(tmp_path_factory) -> dict:
-    """Files of the format-2 writer: a physical 2 x 2 x 2 grid over amplitude_um,
-    frequency_Hz and v0_um_per_s (v0 first, to test the axis order), and a points list."""
+    """Files of the format-2 writer: a physical 2 x 2 x 2 grid over v0_um_per_s,
+    amplitude_um and frequency_Hz (v0 first, to test the axis order) with the shui2020
+    companion model in a group, and a points list."""
     folder = tmp_path_factory.mktemp("nd")
     text = physical_config(folder / "nd.toml").read_text()
-    text = text.replace("[grid]", "[grid]\nv0_um_per_s = [44.5, 178.0]")
+    text = text.replace("[grid]", '[model]\nkind = ["full", "shui2020"]\n\n'
+                                  "[grid]\nv0_um_per_s = [44.5, 178.0]")
     (folder / "nd.toml").write_text(text)
     (folder / "scenes.csv").write_text("amplitude_um,frequency_Hz,preload_mN\n0,200,-250\n"
                                        "20,200,-250\n20,300,-150\n", encoding="utf-8")
@@ -458,6 +461,13 @@ def test_a_selected_slice_of_a_written_3d_file_is_what_the_figures_draw(nd_files
               and len(ln.get_xdata()) == 2]
     np.testing.assert_allclose(np.array(curves).T, want)
     assert ax.get_title().endswith("\nv0_um_per_s = 178")
+    # the companion model's group is sliced the same way
+    with xr.open_dataset(path, engine="h5netcdf", group="shui2020") as group:
+        shui = group.pull_off_N.sel(v0_um_per_s=178.0).transpose("amplitude_um",
+                                                                 "frequency_Hz").values
+    dotted = [ln.get_ydata() for ln in ax.lines if ln.get_linestyle() == ":"
+              and len(ln.get_xdata()) == 2]
+    np.testing.assert_allclose(np.array(dotted).T, shui)
     assert data.attr("dimensionless_v0") == pytest.approx(
         178.0 / 44.5 * plotting.load_result(path).attr("dimensionless_v0"))
     # the histories of that slice only, each the point's own

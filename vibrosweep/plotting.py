@@ -730,7 +730,8 @@ def enhancement_map(result: ResultData):
                                              "(between grid points)")
             handles.append(ax.lines[-1])
             below = good & (y[None, :] < fnc)
-            if below.any():  # which side of it each point is: the points below, ringed
+            small = max(x.size, y.size) <= ANNOTATE_CELLS
+            if small and below.any():  # which side each point is on: those below, ringed
                 ii, jj = np.nonzero(below)
                 ring, = ax.plot(x[ii], y[jj], ls="", marker="o", ms=7, mfc="none",
                                 mec="red", mew=1.0, zorder=4,

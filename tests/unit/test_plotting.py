@@ -366,3 +366,19 @@ def test_units_are_written_micrometres():
     assert plotting.unit_text("1") == "1" and plotting.unit_text("mum") == "mum"
     q = plotting.Quantity(np.zeros(1), "um", "vibration amplitude")
     assert q.label == "vibration amplitude [µm]" and q.unit_suffix == " µm"
+
+
+def test_a_large_map_has_no_cell_values_and_no_rings_only_the_locus(tmp_path):
+    path = v1_file(tmp_path / "big.h5", n_amplitude=11, n_frequency=30)
+    with h5py.File(path, "a") as f:
+        f["frequency"][...] = np.linspace(1.0, 30.0, 30)
+        d = f.create_dataset("abar_before_unload", data=np.full((11, 30), 3.5))
+        d.dims[0].attach_scale(f["amplitude"])
+        d.dims[1].attach_scale(f["frequency"])
+    ax = plotting.enhancement_map(plotting.load_result(path)).axes[0]
+    assert not ax.texts
+    labels = [ln.get_label() for ln in ax.lines]
+    assert any(label.startswith("f = f_nc") for label in labels)
+    assert not any(label.startswith("driven below") for label in labels)
+    ticks = ax.get_yticks()
+    assert ticks.min() >= 1.0 and ticks.max() <= 30.0  # none in the outer half-cells

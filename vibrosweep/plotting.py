@@ -10,11 +10,19 @@ Axis labels are ``long_name [units]`` from the file's attributes. When the run w
 (``units_of_config = "physical"`` with the ``scale_*`` attributes), the axes are the physical
 coordinates (``amplitude_um``, ``frequency_Hz``, ``pull_off_N``) and the histories are
 converted with the stored scales: radius × a_r in mm, force × π R Δγ0 in N, time × 1/ω_n in s.
+Units stored as ``um`` are written ``µm``.
+
+Files of format version 1 (axes ``amplitude``, ``frequency``) and 2 (one dimension per swept
+key, ``format_version``/``axes``/``grid_kind`` attributes) are read. An N-D file is drawn as
+one amplitude × frequency slice: :func:`load_result`'s ``select`` fixes the other axes (first
+value by default, with a note); the amplitude and frequency axes are the dimensions whose
+``quantity`` attribute says so. A ``points`` file gets ``pull_off`` only.
 
 Figure kinds (:data:`FIGURES`):
 
-- ``map``          enhancement over amplitude × frequency (log colour scale, labelled contours)
-                   with the linear contact resonance f_nc = sqrt(k_c(ā)/k) drawn over it;
+- ``map``          enhancement over amplitude × frequency (one cell per point, log colour
+                   scale, values written in the cells) with the linear contact resonance
+                   f_nc = sqrt(k_c(ā)/k) marked over it;
 - ``pull_off``     pull-off vs amplitude, one curve per frequency, measured points overlaid;
 - ``radius_force`` mean contact radius vs mean spring force through the test, with the raw
                    oscillating trace when the file has raw histories, JKR and Hertz curves;
@@ -28,7 +36,9 @@ as further lines per frequency, one line style per model.
 from __future__ import annotations
 
 import csv
+import difflib
 import math
+import re
 import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -85,33 +95,103 @@ def _new_figure(**kwargs):
 
 
 # ============================================================================ reading the file
+#: Format versions this reader knows (version 1 files have no ``format_version`` attribute).
+FORMAT_VERSIONS = (1, 2)
+#: Keys whose value at a selection replaces the file's ``dimensionless_<key>`` attribute.
+DIMENSIONLESS_KEYS = ("k", "zeta", "v0", "alpha", "preload", "rate", "vibration_on",
+                      "unloading_start", "t_end")
+
+
+def unit_text(units: str) -> str:
+    """Units as a figure writes them: ``um`` → ``µm`` (files keep the UDUNITS spelling)."""
+    return re.sub(r"(?<![A-Za-z])um(?![A-Za-z])", "µm", units)
+
+
 @dataclass(frozen=True)
 class Quantity:
-    """An array with the ``units`` and ``long_name`` of the file (or of a conversion)."""
+    """An array with the ``units`` and ``long_name`` of the file (or of a conversion), and the
+    names of the dimensions it lies over (``()`` for a scalar or when unknown)."""
 
     values: np.ndarray
     units: str
     long_name: str
+    dims: tuple = ()
 
     @property
     def label(self) -> str:
-        """``long_name [units]``, as xarray labels plots."""
-        return f"{self.long_name} [{self.units}]"
+        """``long_name [units]``, as xarray labels plots (with ``µm`` for ``um``)."""
+        return f"{self.long_name} [{unit_text(self.units)}]"
+
+    @property
+    def unit_suffix(self) -> str:
+        """``" µm"`` to write after a value; ``""`` when dimensionless."""
+        return "" if self.units == "1" else f" {unit_text(self.units)}"
 
     def scaled(self, factor: float, units: str) -> "Quantity":
-        return Quantity(np.asarray(self.values, dtype=float) * factor, units, self.long_name)
+        return Quantity(np.asarray(self.values, dtype=float) * factor, units, self.long_name,
+                        self.dims)
 
 
-def _quantity(dset) -> Quantity:
-    def text(key, default):
-        value = dset.attrs.get(key, default)
-        return value.decode() if isinstance(value, bytes) else str(value)
-    return Quantity(dset[()], text("units", "1"), text("long_name", dset.name.lstrip("/")))
+def _text(value) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def _quantity(dset, dims=()) -> Quantity:
+    return Quantity(dset[()], _text(dset.attrs.get("units", "1")),
+                    _text(dset.attrs.get("long_name", dset.name.lstrip("/"))), tuple(dims))
+
+
+def _dims_of(dset) -> tuple | None:
+    """A dataset's dimension names from its attached dimension scales (a scale is its own
+    dimension); None when a dimension has no scale attached."""
+    if dset.ndim == 0:
+        return ()
+    if dset.ndim == 1 and h5py.h5ds.is_scale(dset.id):
+        return (dset.name.rsplit("/", 1)[-1],)
+    dims = []
+    for k in range(dset.ndim):
+        scales = dset.dims[k]
+        if len(scales) == 0:
+            return None
+        dims.append(scales[0].name.rsplit("/", 1)[-1])
+    return tuple(dims)
+
+
+def _grid_variables(node, sizes: dict) -> dict:
+    """{name: Quantity} of the datasets of a group that lie on the grid (``sizes``: dimension
+    name -> length, in the file's order). A dataset without scales counts as over every axis
+    when its shape is the grid's."""
+    out = {}
+    for name, obj in node.items():
+        if not isinstance(obj, h5py.Dataset):
+            continue
+        dims = _dims_of(obj)
+        if dims is None and obj.shape == tuple(sizes.values()):
+            dims = tuple(sizes)
+        if dims is None or any(sizes.get(d) != n for d, n in zip(dims, obj.shape)):
+            continue
+        out[name] = _quantity(obj, dims)
+    return out
+
+
+def _history_index(attrs, dims) -> tuple | None:
+    """A history group's grid index, read from its ``{dim}_index`` attributes (the group's
+    name is not parsed: ``a{i:03d}_f{j:03d}`` grows past three digits); None when one lacks."""
+    try:
+        return tuple(int(attrs[f"{dim}_index"]) for dim in dims)
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 @dataclass
 class ResultData:
-    """What a result file holds, read once; histories are read when asked for."""
+    """What a result file holds, read once, as the 2-D slice amplitude × frequency that the
+    figures draw (:func:`load_result` picks it); histories are read when asked for.
+
+    ``variables`` are over (amplitude, frequency) in that order (1-D for coordinates of one
+    of them, scalars for coordinates of the fixed axes); for a ``points`` grid they are 1-D
+    over the points. ``selection`` holds the value chosen for every other axis of the file.
+    """
 
     path: Path
     attrs: dict
@@ -119,6 +199,10 @@ class ResultData:
     histories: dict  # (i, j) -> group name under /histories
     history_mode: str | None  # "averaged", "raw" or None
     models: dict = field(default_factory=dict)  # group name -> {name: Quantity} (companions)
+    selection: dict = field(default_factory=dict)  # other axis -> (index, value, its Quantity)
+    notes: list = field(default_factory=list)  # what was chosen for the user (stderr notes)
+    axes: tuple = ("amplitude", "frequency")  # the file's axes (config keys), in order
+    grid_kind: str = "product"
     _cache: dict = field(default_factory=dict, repr=False)
 
     # ------------------------------------------------------------------ units
@@ -133,12 +217,21 @@ class ResultData:
         return float(self.attrs.get(name, default))
 
     @property
+    def amplitude_name(self) -> str:
+        """The variable of the amplitude axis as drawn (``amplitude_um`` when physical)."""
+        return "amplitude_um" if self.physical else "amplitude"
+
+    @property
+    def frequency_name(self) -> str:
+        return "frequency_Hz" if self.physical else "frequency"
+
+    @property
     def amplitude(self) -> Quantity:
-        return self.variables["amplitude_um" if self.physical else "amplitude"]
+        return self.variables[self.amplitude_name]
 
     @property
     def frequency(self) -> Quantity:
-        return self.variables["frequency_Hz" if self.physical else "frequency"]
+        return self.variables[self.frequency_name]
 
     @property
     def model(self) -> str:
@@ -148,6 +241,15 @@ class ResultData:
     @property
     def pull_off(self) -> Quantity:
         return self.model_pull_off(self.variables)
+
+    @property
+    def selection_text(self) -> str:
+        """``v0_um_per_s = 44.5, preload_mN = -250``: the fixed axes, for figure titles."""
+        return ", ".join(f"{name} = {value:.4g}" for name, (_, value) in self.selection.items())
+
+    def title(self, text: str) -> str:
+        """A figure title with the fixed axes (if any) on a line of its own."""
+        return text + (f"\n{_wrap(self.selection_text, 80)}" if self.selection else "")
 
     def model_pull_off(self, variables: dict) -> Quantity:
         """The pull-off of a model's variables, physical when the run was."""
@@ -176,16 +278,21 @@ class ResultData:
         return (self.attr("scale_time_s"), "s") if self.physical else (1.0, "1")
 
     # ------------------------------------------------------------------ contents
+    def require_product(self, kind: str) -> None:
+        """MissingData for a figure that needs an amplitude × frequency product grid."""
+        if self.grid_kind != "product":
+            raise MissingData("drawn on a product grid (amplitude x frequency) only; this "
+                              f"file is a list of {self.variables['status'].values.size} "
+                              "points (grid_kind = points): only pull_off is drawn for it")
+
     def status(self) -> np.ndarray:
         return np.asarray(self.variables["status"].values, dtype=int)
 
     def point_label(self, i: int, j: int) -> str:
         a, f = self.amplitude, self.frequency
-        ua = "" if a.units == "1" else f" {a.units}"
-        uf = "" if f.units == "1" else f" {f.units}"
         if a.values[i] == 0:
             return "X = 0 (no vibration)"
-        return f"X = {a.values[i]:.4g}{ua}, f = {f.values[j]:.4g}{uf}"
+        return f"X = {a.values[i]:.4g}{a.unit_suffix}, f = {f.values[j]:.4g}{f.unit_suffix}"
 
     def history(self, i: int, j: int) -> dict:
         """The history columns of point (i, j) as Quantities (read on first use)."""
@@ -222,9 +329,62 @@ def _open(path: Path) -> h5py.File:
         return h5py.File(path, "r")
 
 
-def load_result(path) -> ResultData:
-    """Read a vibrosweep result file (HDF5) for plotting. :class:`PlotInputError` when it
-    is missing or not a vibrosweep result file."""
+@dataclass(frozen=True)
+class _FileGrid:
+    """The grid of a file as stored: every dimension (name -> its coordinate), in order."""
+
+    axes: dict  # dimension name -> Quantity (1-D)
+    quantity: dict  # dimension name -> the dimensionless name it stands for
+    kind: str  # "product" or "points"
+    keys: tuple = ()  # the config keys of the axes (format 2; of a points grid: its columns)
+
+    def axis_of(self, quantity: str) -> str | None:
+        return next((name for name, q in self.quantity.items() if q == quantity), None)
+
+
+def _read_grid(file, path: Path, attrs: dict) -> _FileGrid:
+    version = attrs.get("format_version", 1)
+    try:
+        version = int(version)
+    except (TypeError, ValueError):
+        version = None
+    if version not in FORMAT_VERSIONS:
+        raise PlotInputError(f"{path}: format_version = {attrs.get('format_version')!r}: this "
+                             f"vibrosweep reads versions {', '.join(map(str, FORMAT_VERSIONS))} "
+                             "(a newer vibrosweep wrote it: upgrade)")
+    keys = ()
+    if version == 1:
+        names, kind = ("amplitude", "frequency"), "product"
+    else:
+        keys = tuple(str(attrs.get("axes", "")).split())
+        kind = str(attrs.get("grid_kind", "product"))
+        if not keys or kind not in ("product", "points"):
+            raise PlotInputError(f"{path}: format_version 2 without a valid 'axes' and "
+                                 f"'grid_kind' (axes = {attrs.get('axes')!r}, grid_kind = "
+                                 f"{attrs.get('grid_kind')!r}); not a vibrosweep result file")
+        # a list of points has the one dimension 'point'; its keys are coordinates on it
+        names = ("point",) if kind == "points" else keys
+    axes, quantity = {}, {}
+    for name in names:
+        dset = file.get(name)
+        if not isinstance(dset, h5py.Dataset) or dset.ndim != 1:
+            raise PlotInputError(f"{path}: has no 1-D coordinate {name!r} for its axis {name!r}; "
+                                 "not a vibrosweep result file")
+        axes[name] = _quantity(dset, (name,))
+        quantity[name] = _text(dset.attrs.get("quantity", name))
+    return _FileGrid(axes, quantity, kind, keys)
+
+
+def load_result(path, select=None) -> ResultData:
+    """Read a vibrosweep result file (HDF5, format version 1 or 2) for plotting.
+
+    A file with more axes than amplitude and frequency (an N-D sweep) is read as one
+    amplitude × frequency slice: ``select`` maps other axes (dimension names, e.g.
+    ``{"v0_um_per_s": 44.5}``) to a value, the nearest on the grid is taken; an axis not in
+    ``select`` takes its first value. What was chosen is in ``ResultData.selection`` (and in
+    every figure's title) and, for axes not selected, one line each in ``ResultData.notes``.
+    :class:`PlotInputError` when the file is missing, not a vibrosweep result file, or
+    ``select`` names no axis of it (:class:`SelectionError`)."""
     path = Path(path)
     try:
         read_summary(path)  # the same checks and messages as `vibrosweep info`
@@ -233,34 +393,132 @@ def load_result(path) -> ResultData:
     try:
         with _open(path) as file:
             attrs = {k: (v.decode() if isinstance(v, bytes) else
-                         v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v)
+                         v.item() if isinstance(v, np.generic) or (
+                             isinstance(v, np.ndarray) and v.ndim == 0) else v)
                      for k, v in file.attrs.items()}
-            variables = {name: _quantity(obj) for name, obj in file.items()
-                         if isinstance(obj, h5py.Dataset)}
-            histories, modes = {}, set()
+            grid = _read_grid(file, path, attrs)
+            sizes = {name: axis.values.size for name, axis in grid.axes.items()}
+            variables = _grid_variables(file, sizes)
+            histories, modes = {}, {}
             group = file.get(HISTORIES)
             if isinstance(group, h5py.Group):
                 for name, sub in group.items():
-                    try:
-                        i, j = int(name[1:4]), int(name[6:9])
-                    except ValueError:
+                    index = _history_index(sub.attrs, tuple(sizes))
+                    if index is None or not isinstance(sub, h5py.Group):
                         continue
-                    if not (name.startswith("a") and name[4:6] == "_f"):
-                        continue
-                    histories[(i, j)] = name
-                    modes.add("raw" if "radius" in sub else "averaged")
-            models = {name: {key: _quantity(obj) for key, obj in sub.items()
-                             if isinstance(obj, h5py.Dataset)}
-                      for name, sub in file.items()
+                    histories[index] = name
+                    modes[index] = "raw" if "radius" in sub else "averaged"
+            models = {name: _grid_variables(sub, sizes) for name, sub in file.items()
                       if isinstance(sub, h5py.Group) and "model_kind" in sub.attrs
                       and "status" in sub}
     except OSError as exc:
         raise PlotInputError(f"{path}: cannot be read ({exc})") from None
-    for name in ("amplitude", "frequency", "status"):
-        if name not in variables:
-            raise PlotInputError(f"{path}: has no {name!r} variable; not a vibrosweep result file")
-    mode = "raw" if "raw" in modes else ("averaged" if modes else None)
-    return ResultData(path, attrs, variables, histories, mode, models)
+    if "status" not in variables:
+        raise PlotInputError(f"{path}: has no 'status' over its axes; not a vibrosweep "
+                             "result file")
+    if grid.kind == "points":
+        return _points_result(path, attrs, grid, variables, models, select)
+    return _slice(path, attrs, grid, variables, histories, modes, models, select or {})
+
+
+class SelectionError(PlotInputError):
+    """``select`` names something that is not an axis to choose a value of (one line)."""
+
+
+def _slice(path, attrs, grid, variables, histories, modes, models, select) -> ResultData:
+    amp, freq = grid.axis_of("amplitude"), grid.axis_of("frequency")
+    if amp is None or freq is None:
+        raise PlotInputError(f"{path}: the figures need an amplitude and a frequency axis; the "
+                             f"file's axes are {' '.join(grid.axes)}")
+    others = [name for name in grid.axes if name not in (amp, freq)]
+    for key in select:
+        if key not in others:
+            raise SelectionError(_selection_error(path, key, grid, amp, freq, others))
+    chosen, notes = {}, []
+    for name in others:
+        values = np.asarray(grid.axes[name].values, float)
+        if name in select:
+            want = float(select[name])
+            index = int(np.argmin(np.abs(values - want)))
+            if not math.isclose(values[index], want, rel_tol=1e-9, abs_tol=1e-12):
+                notes.append(f"note: {name} = {want:.6g} is not on the grid; plotting the "
+                             f"nearest, {name} = {values[index]:.6g}")
+        else:
+            index = 0
+            if values.size > 1:
+                notes.append(f"note: {name} has {values.size} values; plotting {name} = "
+                             f"{values[0]:.6g} (choose with --select {name}=VALUE)")
+        chosen[name] = (index, float(values[index]))
+
+    def cut(q: Quantity) -> Quantity:
+        index = tuple(chosen[d][0] if d in chosen else slice(None) for d in q.dims)
+        values = np.asarray(q.values)[index] if q.dims else np.asarray(q.values)
+        kept = [d for d in q.dims if d not in chosen]
+        order = sorted(range(len(kept)), key=lambda k: (amp, freq).index(kept[k]))
+        return Quantity(np.transpose(values, order) if len(kept) > 1 else values, q.units,
+                        q.long_name, tuple(kept[k] for k in order))
+
+    def cut_all(group: dict) -> dict:
+        return {name: cut(q) for name, q in group.items()}
+
+    sliced = cut_all(variables)
+    attrs = dict(attrs)
+    # the scenes' constants at the selection: dimensionless values and scales swept with an
+    # axis become scalars here and replace the file's attributes of the same meaning
+    for name, q in sliced.items():
+        values = np.asarray(q.values, float) if q.values.dtype.kind in "iuf" else None
+        if values is None or values.size == 0:
+            continue
+        constant = values.ndim == 0 or bool(np.all(values == values.flat[0]))
+        if name in DIMENSIONLESS_KEYS and values.ndim == 0:
+            attrs[f"dimensionless_{name}"] = float(values)
+        elif name.startswith("scale_") and constant:
+            attrs[name] = float(values.flat[0])
+    dims = tuple(grid.axes)
+    positions = [dims.index(amp), dims.index(freq)]
+    kept_histories, kept_modes = {}, set()
+    for index, name in histories.items():
+        if all(index[dims.index(d)] == chosen[d][0] for d in chosen):
+            key = (index[positions[0]], index[positions[1]])
+            kept_histories[key] = name
+            kept_modes.add(modes[index])
+    mode = "raw" if "raw" in kept_modes else ("averaged" if kept_modes else None)
+    # the dimensionless axes are the dimensions of a dimensionless file and auxiliary
+    # coordinates of a physical one: the figures need both
+    for name in ("amplitude", "frequency"):
+        if name not in sliced:
+            raise PlotInputError(f"{path}: has no dimensionless {name!r} coordinate over its "
+                                 f"axes {' '.join(dims)}; not a vibrosweep result file")
+    return ResultData(path, attrs, sliced, kept_histories, mode,
+                      {name: cut_all(group) for name, group in models.items()},
+                      selection=chosen, notes=notes, axes=dims)
+
+
+def _selection_error(path, key, grid, amp, freq, others) -> str:
+    if key in (amp, freq):
+        why = f"{key} is an axis of every figure, not one to fix"
+    else:
+        close = ([name for name in others if grid.quantity[name] == key]  # v0 -> v0_um_per_s
+                 or difflib.get_close_matches(key, others, n=1))
+        why = "not an axis of the file" + (f" (did you mean {close[0]}?)" if close else "")
+    allowed = ("the axes to choose from: " + ", ".join(others) if others else
+               f"the file has no axis besides {amp} and {freq}: drop --select")
+    return f"{path}: --select {key}: {why}; {allowed}"
+
+
+def _points_result(path, attrs, grid, variables, models, select) -> ResultData:
+    if select:
+        key = next(iter(select))
+        raise SelectionError(f"{path}: --select {key}: the file is a list of points "
+                             "(grid_kind = points), with no axes to fix: drop --select")
+    result = ResultData(path, attrs, variables, {}, None, models, axes=grid.keys,
+                        grid_kind="points")
+    try:
+        result.amplitude, result.frequency  # noqa: B018  (both must be there)
+    except KeyError as exc:
+        raise PlotInputError(f"{path}: a list of points without the coordinate {exc} over "
+                             "'point'; not a vibrosweep result file") from None
+    return result
 
 
 # ============================================================================ measured data
@@ -306,7 +564,7 @@ def read_measured(path, result: ResultData) -> Measured:
     if kind is None:
         raise PlotInputError(
             f"{path}: header {','.join(header)!r} needs the columns "
-            f"{','.join(MEASURED_COLUMNS['physical'][:3])} (um, Hz, N) or "
+            f"{','.join(MEASURED_COLUMNS['physical'][:3])} (µm, Hz, N) or "
             f"{','.join(MEASURED_COLUMNS['dimensionless'][:3])} (dimensionless)")
     cols = MEASURED_COLUMNS[kind]
     index = {c: header.index(c) for c in cols if c in header}
@@ -368,28 +626,55 @@ def _kind_of_history(columns: dict) -> str:
     return "raw" if "radius" in columns else "averaged"
 
 
-def _jkr_hertz(ax, radius_max: float, result: ResultData):
-    """Draw the quasi-static JKR (G = 1) and Hertz curves up to ``radius_max`` [-]."""
+def _jkr_hertz(ax, force_min: float, result: ResultData) -> float:
+    """Draw the quasi-static JKR (G = 1) and Hertz curves from ã = 0 down to the force
+    ``force_min`` [-] (the most compressive force of the drawn histories, the preload; the
+    curves fall monotonically there), so that they end inside the axes instead of being cut
+    by them; returns the largest radius drawn [-]."""
     fs, _ = result.force_scale
     rs, _ = result.radius_scale
-    a = np.linspace(0.0, radius_max, 400)[1:]
-    _, f_jkr = companion.jkr_curve(a)
-    _, f_hertz = companion.hertz_curve(a)
-    ax.plot(f_jkr * fs, a * rs, color="0.25", lw=1.2, ls="--", label="JKR, quasi-static (G = 1)")
-    ax.plot(f_hertz * fs, a * rs, color="0.55", lw=1.0, ls=":", label="Hertz (no adhesion)")
+    f_end = min(float(force_min), 0.0)
+    a = np.linspace(0.0, abs(f_end) ** (1 / 3) + 2.0, 4001)[1:]
+    largest = 0.0
+    for curve, style in ((companion.jkr_curve, dict(color="0.25", lw=1.2, ls="--",
+                                                    label="JKR, quasi-static (G = 1)")),
+                         (companion.hertz_curve, dict(color="0.55", lw=1.0, ls=":",
+                                                      label="Hertz (no adhesion)"))):
+        _, force = curve(a)
+        below = np.flatnonzero(force < f_end)
+        n = int(below[0]) if below.size else a.size
+        # end exactly at f_end: interpolate the radius between the last sample above it and
+        # the first below
+        radius, force = a[:n], force[:n]
+        if below.size and n > 0:
+            f0, f1 = force[-1], curve(a[n:n + 1])[1][0]
+            radius = np.append(radius, a[n - 1] + (a[n] - a[n - 1]) * (f0 - f_end) / (f0 - f1))
+            force = np.append(force, f_end)
+        ax.plot(force * fs, radius * rs, **style)
+        largest = max(largest, float(radius[-1]) if radius.size else 0.0)
+    return largest
 
 
 # ============================================================================ 1. the map
 def enhancement_map(result: ResultData):
-    """Enhancement F̄_po/(3/2) over amplitude × frequency, log colour scale, labelled contours,
-    with the linear contact resonance drawn over it.
+    """Enhancement F̄_po/(3/2) over amplitude × frequency: one cell per grid point, coloured on
+    a log scale (and its value written in it on grids up to ANNOTATE_CELLS cells a side), with
+    the linear contact resonance drawn over it.
+
+    Each point is the centre of its cell, which spans halfway to the neighbouring points; the
+    axes end where the outer cells do (ticks only over the points' range, at the points on
+    small grids). The cells are the only representation of the values (no interpolated contours,
+    which on a coarse grid disagree with the cells).
 
     The resonance is the locus f = f_nc(ā) with f_nc = sqrt(k_c(ā)/k) (MODEL.md §4.2) and ā the
-    point's ``abar_before_unload`` (the contact stiffened by the vibration), plus the
-    resonance at the preload radius as a dashed line (both only where inside the map).
+    point's ``abar_before_unload`` (the contact stiffened by the vibration): along each
+    amplitude, the frequency where f − f_nc(ā) changes sign (linear interpolation between the
+    grid points), marked and joined across amplitudes; plus the resonance at the preload
+    radius as a dashed line (both only where inside the map, else the title says where).
     Points without a pull-off (detached at onset, time limit, failures, pending) are blank
     and marked.
     """
+    result.require_product("map")
     a_ax, f_ax = result.amplitude, result.frequency
     if a_ax.values.size < 2 or f_ax.values.size < 2:
         raise MissingData(f"the map needs at least 2 amplitudes and 2 frequencies, the file has "
@@ -405,6 +690,7 @@ def enhancement_map(result: ResultData):
                                               result.status().ravel()})) + ")")
     from matplotlib.colors import LogNorm
     from matplotlib.lines import Line2D
+    from matplotlib.ticker import FuncFormatter
     fig = _new_figure(figsize=(7.0, 5.0), layout="constrained")
     ax = fig.add_subplot()
     x, y = np.asarray(a_ax.values, float), np.asarray(f_ax.values, float)
@@ -413,44 +699,54 @@ def enhancement_map(result: ResultData):
     if hi <= lo * 1.0001:
         lo, hi = lo / 1.5, hi * 1.5
     norm = LogNorm(vmin=lo, vmax=hi)
-    mesh = ax.pcolormesh(x, y, z, norm=norm, shading="nearest", cmap="viridis")
+    x_edges, y_edges = cell_edges(x), cell_edges(y)
+    mesh = ax.pcolormesh(x_edges, y_edges, z, norm=norm, shading="flat", cmap="viridis")
     cbar = fig.colorbar(mesh, ax=ax)
     cbar.set_label(_wrap(enh.label, 40))
-    from matplotlib.ticker import FuncFormatter
     plain = FuncFormatter(lambda v, _: f"{v:.3g}")
     cbar.formatter = plain
     cbar.minorformatter = plain
     cbar.update_ticks()
+    if max(x.size, y.size) <= ANNOTATE_CELLS:
+        cmap = mesh.get_cmap()
+        for i, j in zip(*np.nonzero(good)):
+            r, g, b, _ = cmap(norm(values[i, j]))
+            ax.annotate(f"{values[i, j]:.3g}", (x[i], y[j]), xytext=(0, 6),
+                        textcoords="offset points", ha="center", va="bottom", fontsize=7,
+                        color="black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white")
     handles = []
-    if good.sum() >= 4 and np.count_nonzero(good.any(axis=1)) >= 2 and \
-            np.count_nonzero(good.any(axis=0)) >= 2:
-        levels = _log_levels(lo, hi)
-        if levels.size:
-            cs = ax.contour(x, y, z, levels=levels, colors="white", linewidths=0.8, norm=norm)
-            ax.clabel(cs, fmt=lambda v: f"{v:.3g}", fontsize=8)
     # the contact resonance, f_nc = sqrt(k_c(ā)/k) at each point's ā before unloading
     notes = []
+    unit = f_ax.unit_suffix
     k = result.attr("dimensionless_k")
     abar = result.variables.get("abar_before_unload")
     if abar is not None and math.isfinite(k):
         fnc = result.frequency_to_axis(companion.resonance_frequency(
             np.asarray(abar.values, float), k))
-        gap = y[None, :] - fnc  # > 0 above the resonance
-        if np.isfinite(gap).sum() >= 4 and np.nanmin(gap) < 0 < np.nanmax(gap):
-            ax.contour(x, y, np.ma.masked_invalid(gap).T, levels=[0.0], colors="red",
-                       linewidths=1.5)
-            handles.append(Line2D([], [], color="red", lw=1.5,
-                                  label="f = f_nc(ā before unloading), linear resonance"))
+        crossings = resonance_crossings(x, y, fnc)
+        if crossings:
+            ax.plot(*zip(*crossings), color="red", lw=1.0, marker="D", ms=6, mec="white",
+                    mew=0.8, zorder=4, label="f = f_nc(ā before unloading), linear resonance "
+                                             "(between grid points)")
+            handles.append(ax.lines[-1])
+            below = good & (y[None, :] < fnc)
+            small = max(x.size, y.size) <= ANNOTATE_CELLS
+            if small and below.any():  # which side each point is on: those below, ringed
+                ii, jj = np.nonzero(below)
+                ring, = ax.plot(x[ii], y[jj], ls="", marker="o", ms=7, mfc="none",
+                                mec="red", mew=1.0, zorder=4,
+                                label="driven below its resonance, f < f_nc(ā)")
+                handles.append(ring)
         elif np.isfinite(fnc).any():
             lo_f, hi_f = float(np.nanmin(fnc)), float(np.nanmax(fnc))
-            side = "below" if hi_f < y.min() else "above" if lo_f > y.max() else "within"
+            side = ("below the map" if hi_f < y.min() else "above the map" if lo_f > y.max()
+                    else "not crossed along any amplitude")
             span = f"{lo_f:.4g}" if hi_f - lo_f < 1e-3 * hi_f else f"{lo_f:.4g}–{hi_f:.4g}"
-            notes.append(f"f_nc(ā before unloading) = {span} ({side} the map)")
+            notes.append(f"f_nc(ā before unloading) = {span}{unit} ({side})")
     preload = result.attr("dimensionless_preload")
     if math.isfinite(k) and math.isfinite(preload) and preload < JKR_PULL_OFF:
         f0 = float(result.frequency_to_axis(companion.resonance_frequency(
             companion.preload_radius(preload), k)))
-        unit = "" if result.frequency.units == "1" else f" {result.frequency.units}"
         if y.min() <= f0 <= y.max():
             ax.axhline(f0, color="red", ls="--", lw=1.0)
             handles.append(Line2D([], [], color="red", ls="--", lw=1.0,
@@ -461,8 +757,6 @@ def enhancement_map(result: ResultData):
     note = "; ".join(notes)
     ax.scatter(np.repeat(x, y.size)[good.ravel()], np.tile(y, x.size)[good.ravel()], s=6,
                color="white", edgecolors="none", zorder=3)
-    if x.min() >= 0 and ax.get_xlim()[0] < 0:  # no negative amplitudes on the axis
-        ax.set_xlim(left=x.min() - 0.02 * (x.max() - x.min()))
     bad = ~good
     if bad.any():
         ii, jj = np.nonzero(bad)
@@ -471,38 +765,82 @@ def enhancement_map(result: ResultData):
                               label="no pull-off (" + ", ".join(sorted(
                                   {Status(int(s)).label.replace("_", " ")
                                    for s in result.status()[bad]})) + ")"))
+    ax.set_xlim(x_edges[0], x_edges[-1])
+    ax.set_ylim(y_edges[0], y_edges[-1])
+    _grid_ticks(ax.xaxis, x, (x_edges[0], x_edges[-1]))
+    _grid_ticks(ax.yaxis, y, (y_edges[0], y_edges[-1]))
     ax.set_xlabel(_wrap(a_ax.label))
     ax.set_ylabel(_wrap(f_ax.label))
-    ax.set_title("pull-off enhancement" + (f"\n{_wrap(note, 80)}" if note else ""),
+    ax.set_title(result.title("pull-off enhancement" + (f"\n{_wrap(note, 80)}" if note else "")),
                  fontsize=10)
     if handles:
         ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.8)
     return fig
 
 
-def _log_levels(lo: float, hi: float) -> np.ndarray:
-    """Contour levels 1, 2, 5 × 10^n strictly inside (lo, hi)."""
-    out = []
-    for e in range(math.floor(math.log10(lo)) - 1, math.ceil(math.log10(hi)) + 1):
-        for m in (1.0, 2.0, 5.0):
-            v = m * 10.0 ** e
-            if lo < v < hi:
-                out.append(v)
-    if len(out) < 2:  # a narrow range: geometric levels
-        out = list(np.geomspace(lo, hi, 6)[1:-1])
-    return np.array(out)
+#: Cells get their value written in them when the map has at most this many a side.
+ANNOTATE_CELLS = 12
+
+
+def cell_edges(points) -> np.ndarray:
+    """Edges of the cells around sorted grid points (at least 2): halfway between
+    neighbours, and as far beyond the outermost points as the neighbouring half-gap, so that
+    every point is the centre of its cell."""
+    v = np.asarray(points, dtype=float)
+    mid = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+
+
+def _grid_ticks(axis, points, limits):
+    """Ticks at the grid points on a small grid, else the automatic ones; never outside the
+    points' range (the outer half-cells hold no value: no tick at a negative amplitude)."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter
+    v = np.asarray(points, dtype=float)
+    if v.size <= ANNOTATE_CELLS:
+        ticks = v
+    else:
+        ticks = [t for t in axis.get_major_locator().tick_values(*limits)
+                 if v.min() - 1e-9 * abs(v.min()) <= t <= v.max() + 1e-9 * abs(v.max())]
+    axis.set_major_locator(FixedLocator(ticks))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.4g}"))
+
+
+def resonance_crossings(amplitudes, frequencies, fnc) -> list[tuple[float, float]]:
+    """Points (X, f) of the locus f = f_nc(ā): where f − f_nc changes sign between two
+    neighbouring grid points, along a frequency column or along an amplitude row (linear
+    interpolation; a grid point exactly on it counts once), sorted by amplitude, then f.
+
+    amplitudes, frequencies : the grid's axes; fnc : f_nc(ā) at every point, same units as f.
+    """
+    x = np.asarray(amplitudes, dtype=float)
+    f = np.asarray(frequencies, dtype=float)
+    gap = f[None, :] - np.asarray(fnc, dtype=float)  # > 0 above the resonance
+    found = {(float(x[i]), float(f[j])) for i, j in zip(*np.nonzero(gap == 0.0))}
+    for axis in (0, 1):
+        g0 = gap[:-1, :] if axis == 0 else gap[:, :-1]
+        g1 = gap[1:, :] if axis == 0 else gap[:, 1:]
+        for i, j in zip(*np.nonzero(np.isfinite(g0) & np.isfinite(g1) & (g0 * g1 < 0))):
+            t = g0[i, j] / (g0[i, j] - g1[i, j])
+            if axis == 0:  # along amplitude, at frequency j
+                found.add((float(x[i] + t * (x[i + 1] - x[i])), float(f[j])))
+            else:  # along frequency, at amplitude i
+                found.add((float(x[i]), float(f[j] + t * (f[j + 1] - f[j]))))
+    return sorted(found)
 
 
 # ============================================================================ 2. pull-off curves
 def pull_off_curves(result: ResultData, measured: Measured | None = None):
     """Pull-off vs amplitude, one curve per frequency (error bars: ``pull_off_error``;
     open markers: ill-conditioned points), the quasi-static JKR value 3/2 for reference and
-    the measured points when given."""
+    the measured points when given. A ``points`` file: one marker per point, in the colour of
+    its frequency."""
     po = result.pull_off
     values = np.asarray(po.values, dtype=float)
     if not np.isfinite(values).any():
         raise MissingData("no point has a pull-off yet (status: " + ", ".join(sorted(
             {Status(int(s)).label for s in result.status().ravel()})) + ")")
+    if result.grid_kind == "points":
+        return _points_pull_off(result, measured)
     fig = _new_figure(figsize=(7.0, 5.0), layout="constrained")
     ax = fig.add_subplot()
     x = np.asarray(result.amplitude.values, float)
@@ -512,7 +850,7 @@ def pull_off_curves(result: ResultData, measured: Measured | None = None):
     err = None if err is None else np.asarray(err.values, float) * fs
     ill = result.variables.get("ill_conditioned")
     ill = None if ill is None else np.asarray(ill.values, int).astype(bool)
-    uf = "" if result.frequency.units == "1" else f" {result.frequency.units}"
+    uf = result.frequency.unit_suffix
     colors = {}
     drawn = [j for j in range(freqs.size) if np.isfinite(values[:, j]).any()]
     if len(drawn) > MAX_CURVES:
@@ -540,8 +878,50 @@ def pull_off_curves(result: ResultData, measured: Measured | None = None):
     ax.set_xlabel(_wrap(result.amplitude.label))
     ax.set_ylabel(_wrap(po.label))
     n_with = sum(np.isfinite(values[:, j]).any() for j in range(freqs.size))
-    ax.set_title("pull-off force vs vibration amplitude" + (
-        f" ({len(drawn)} of {n_with} frequencies)" if len(drawn) < n_with else ""), fontsize=10)
+    ax.set_title(result.title("pull-off force vs vibration amplitude" + (
+        f" ({len(drawn)} of {n_with} frequencies)" if len(drawn) < n_with else "")),
+        fontsize=10)
+    ax.legend(fontsize=8)
+    return fig
+
+
+def _points_pull_off(result: ResultData, measured: Measured | None):
+    """Pull-off vs amplitude of a list of points: markers (the points need not lie on
+    lines), one colour per frequency (the MAX_CURVES most populated ones; the others grey)."""
+    values = np.asarray(result.pull_off.values, dtype=float)
+    x = np.asarray(result.amplitude.values, float)
+    freqs = np.asarray(result.frequency.values, float)
+    fs, _ = result.force_scale
+    uf = result.frequency.unit_suffix
+    fig = _new_figure(figsize=(7.0, 5.0), layout="constrained")
+    ax = fig.add_subplot()
+    unique, counts = np.unique(freqs, return_counts=True)
+    coloured = set(unique[np.argsort(-counts, kind="stable")[:MAX_CURVES]])
+    colors = {}
+    for k, f in enumerate(unique):
+        sel = (freqs == f) & np.isfinite(values)
+        if not sel.any():
+            continue
+        order = np.argsort(x[sel])
+        color = f"C{len(colors) % 10}" if f in coloured else "0.6"
+        ax.plot(x[sel][order], values[sel][order], "o", ms=6, color=color,
+                label=f"f = {f:.4g}{uf}" if f in coloured else None)
+        colors[int(np.flatnonzero(freqs == f)[0])] = color
+    if len(unique) > len(coloured):
+        ax.plot([], [], "o", color="0.6", label=f"{len(unique) - len(coloured)} other "
+                                                "frequencies")
+    ax.axhline(JKR_PULL_OFF * fs, color="0.4", ls="--", lw=1.0,
+               label="quasi-static JKR pull-off (3/2)")
+    if measured is not None:
+        _overlay_measured(ax, measured, freqs, colors, uf)
+    ax.set_xlabel(_wrap(result.amplitude.label))
+    ax.set_ylabel(_wrap(result.pull_off.label))
+    varying = [name for name in result.axes if name in result.variables
+               and name not in (result.amplitude_name, result.frequency_name)
+               and np.unique(result.variables[name].values).size > 1]
+    ax.set_title(f"pull-off force vs vibration amplitude ({values.size} points)"
+                 + (f"\nalso varying between points: {', '.join(varying)}" if varying else ""),
+                 fontsize=10)
     ax.legend(fontsize=8)
     return fig
 
@@ -597,7 +977,7 @@ def radius_force_figure(result: ResultData, limit: int = MAX_HISTORIES):
     """Mean contact radius vs mean spring force through the test, one curve per point with a
     history; raw histories add the oscillating trace (thin) and its one-period average; the
     quasi-static JKR and Hertz curves for reference."""
-    points = _history_selection(result, limit)
+    points = _history_selection(result, limit, "radius_force")
     fig = _new_figure(figsize=(7.0, 5.0), layout="constrained")
     ax = fig.add_subplot()
     fs, fu = result.force_scale
@@ -622,34 +1002,38 @@ def radius_force_figure(result: ResultData, limit: int = MAX_HISTORIES):
             averaged += 1
         elif color is not None:
             ax.plot([], [], color=color, label=result.point_label(i, j) + " (raw)")
-    _jkr_hertz(ax, max(a_max * 1.05, 2.0), result)
+    f_lo, f_hi = _force_range(result, points)
+    a_max = max(a_max, _jkr_hertz(ax, f_lo, result))
     if labels is None:  # raw only, too sparse to average
         labels = ("spring reaction F_k", "contact radius a")
     ax.set_xlabel(_wrap(f"{labels[0]} [{fu}]"))
     ax.set_ylabel(_wrap(f"{labels[1]} [{ru}]"))
-    ax.set_xlim(_force_limits(ax, result, points, fs))
-    ax.set_ylim(0.0, max(a_max * 1.05, 2.0) * rs)
+    # the histories, the JKR pull-off (3/2) and the reference curves' ends, with a margin
+    lo, hi = min(f_lo, 0.0), max(f_hi, JKR_PULL_OFF)
+    pad = 0.05 * (hi - lo)
+    ax.set_xlim((lo - pad) * fs, (hi + pad) * fs)
+    ax.set_ylim(0.0, a_max * 1.05 * rs)
     title = "contact radius vs spring force through the test"
     if result.history_mode == "raw":
         title += ("\n(thin: raw samples; thick: one-period average)" if averaged else
                   "\n(raw samples; too sparse for period averages: lower output.raw_stride)")
-    ax.set_title(title, fontsize=10)
+    ax.set_title(result.title(title), fontsize=10)
     ax.legend(fontsize=7, loc="best")
     return fig
 
 
-def _force_limits(ax, result, points, fs):
+def _force_range(result, points) -> tuple[float, float]:
+    """The smallest and largest spring force of the drawn histories [-]."""
     lo, hi = math.inf, -math.inf
     for i, j in points:
         cols = result.history(i, j)
         f = cols.get("mean_spring_force", cols.get("spring_force")).values
         lo, hi = min(lo, float(np.nanmin(f))), max(hi, float(np.nanmax(f)))
-    hi = max(hi, JKR_PULL_OFF)
-    pad = 0.05 * (hi - lo)
-    return ((lo - pad) * fs, (hi + pad) * fs)
+    return lo, hi
 
 
-def _history_selection(result: ResultData, limit: int) -> list[tuple[int, int]]:
+def _history_selection(result: ResultData, limit: int, kind: str) -> list[tuple[int, int]]:
+    result.require_product(kind)
     if not result.histories:
         raise MissingData("no histories in the file (run with --set output.histories=averaged "
                           "or raw)")
@@ -694,7 +1078,7 @@ def time_history_figure(result: ResultData, limit: int = MAX_HISTORIES):
     """ā(t) (top) and F̄_k(t) (bottom) of the points with histories, with the protocol's
     events: vibration on, unloading start (attributes) and each point's pull-off
     (``t_pull_off``). Raw histories add the oscillating trace (thin)."""
-    points = _history_selection(result, limit)
+    points = _history_selection(result, limit, "history")
     fig = _new_figure(figsize=(7.5, 6.5), layout="constrained")
     ax_a, ax_f = fig.subplots(2, 1, sharex=True)
     ts, tu_ = result.time_scale
@@ -746,7 +1130,8 @@ def time_history_figure(result: ResultData, limit: int = MAX_HISTORIES):
     else:
         name = (time_label or "dimensionless time").replace(" (period centre)", "")
         ax_f.set_xlabel(_wrap(f"{name} [1]"))
-    ax_a.set_title("mean contact radius and spring reaction through the test", fontsize=10)
+    ax_a.set_title(result.title("mean contact radius and spring reaction through the test"),
+                   fontsize=10)
     ax_a.legend(fontsize=7, loc="best")
     ax_f.legend(fontsize=7, loc="upper left")
     return fig
@@ -764,6 +1149,7 @@ def preload_resonance_figure(result: ResultData):
     if result.attrs.get("study_kind") != "preload":
         raise MissingData("resonance curves need a preload-study file ([study] kind = "
                           "\"preload\")")
+    result.require_product("resonance")
     v = result.variables
     ratio = np.asarray(v["indentation_amplitude_ratio"].values, float)
     status = result.status()
@@ -774,7 +1160,7 @@ def preload_resonance_figure(result: ResultData):
     top, bottom = fig.subplots(2, 1, sharex=True)
     freq = np.asarray(result.frequency.values, float)
     amp = result.amplitude
-    ua = "" if amp.units == "1" else f" {amp.units}"
+    ua = amp.unit_suffix
     radius_ratio = np.asarray(v["radius_amplitude_ratio"].values, float)
     lin_spring = np.asarray(v["linear_indentation_amplitude_ratio_with_spring"].values, float)
     for i, a in enumerate(amp.values):
@@ -809,9 +1195,9 @@ def preload_resonance_figure(result: ResultData):
     bottom.set_ylabel(_wrap(v["radius_amplitude_ratio"].label))
     bottom.set_xlabel(_wrap(result.frequency.label))
     left_out = int((~steady).sum())
-    top.set_title("preload study: steady oscillation amplitudes"
-                  + (f"\n({left_out} of {steady.size} points not periodic or detached: left "
-                     "out)" if left_out else ""), fontsize=10)
+    top.set_title(result.title("preload study: steady oscillation amplitudes"
+                               + (f"\n({left_out} of {steady.size} points not periodic or "
+                                  "detached: left out)" if left_out else "")), fontsize=10)
     top.legend(fontsize=7)
     return fig
 
@@ -844,4 +1230,5 @@ __all__ = ["KINDS", "FIGURES", "MAX_HISTORIES", "MissingData", "PlotInputError",
            "MatplotlibMissing", "Quantity", "ResultData", "Measured", "MEASURED_COLUMNS",
            "require_matplotlib", "default_kinds", "load_result", "read_measured", "enhancement_map",
            "pull_off_curves", "radius_force_figure", "time_history_figure",
-           "preload_resonance_figure", "make_figure"]
+           "preload_resonance_figure", "make_figure", "SelectionError", "FORMAT_VERSIONS",
+           "unit_text", "cell_edges", "resonance_crossings"]

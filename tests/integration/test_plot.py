@@ -7,6 +7,7 @@ as Figure objects (axes, artists, labels), not as pixels.
 """
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -85,7 +86,8 @@ def legend_texts(fig) -> list[str]:
 def test_help_names_every_option():
     result = invoke_plot("--help")
     assert result.exit_code == 0
-    for option in ("RESULT", "--output-dir", "--format", "--measured", "--kind", "--quiet"):
+    for option in ("RESULT", "--output-dir", "--format", "--measured", "--kind", "--select",
+                   "--quiet"):
         assert option in result.stdout
     assert result.stderr == ""
 
@@ -115,11 +117,11 @@ def test_a_file_without_histories_skips_those_figures_with_a_note(files, tmp_pat
     result = invoke_plot(files["none"], "-o", tmp_path)
     assert result.exit_code == 0, result.output
     assert [Path(p).name for p in result.stdout.split()] == ["none_map.png", "none_pull_off.png"]
-    notes = result.stderr.splitlines()
-    assert len(notes) == 2
-    for kind, line in zip(("radius_force", "history"), notes):
-        assert line.startswith(f"{files['none']}: {kind} skipped: no histories in the file")
-        assert "output.histories=averaged" in line
+    notes = result.stderr.splitlines()  # one line per reason
+    assert len(notes) == 1
+    assert notes[0].startswith(f"{files['none']}: radius_force, history skipped: no histories "
+                               "in the file")
+    assert "output.histories=averaged" in notes[0]
 
 
 def test_nothing_to_plot_is_exit_2_with_one_line(files, tmp_path):
@@ -167,7 +169,11 @@ def test_enhancement_map(files):
     mesh = [c for c in ax.collections if c.__class__.__name__ == "QuadMesh"][0]
     assert mesh.norm.__class__.__name__ == "LogNorm"
     assert np.ma.count(mesh.get_array()) == 6  # every point detached
-    assert ax.texts, "labelled contours"
+    # one representation: the cells, each with its value written in it; no contours
+    assert not [c for c in ax.collections if "Contour" in type(c).__name__]
+    values = np.asarray(data.variables["enhancement"].values)
+    assert sorted(t.get_text().strip() for t in ax.texts) == sorted(
+        f"{v:.3g}" for v in values.ravel())
     # the study's resonance (6.19 at the preload, up to ~8 with the vibrated radius) lies
     # below this map's frequencies: said in the title, not drawn
     assert "f_nc at the preload radius = 6.189 (below the map)" in ax.get_title()
@@ -182,6 +188,15 @@ def test_map_on_a_map_that_crosses_the_resonance_draws_its_locus(files):
     texts = legend_texts(fig)
     assert any(t.startswith("f = f_nc(ā before unloading)") for t in texts)
     assert any(t.startswith("f_nc at the preload radius = 6.189") for t in texts)
+    # the locus is a line of marked points where f - f_nc(ā) changes sign between grid
+    # points, readable however few of them a small grid has
+    locus = [ln for ln in fig.axes[0].lines if ln.get_label().startswith("f = f_nc")][0]
+    assert locus.get_marker() == "D" and locus.get_markersize() >= 5
+    fnc = plotting.companion.resonance_frequency(
+        np.asarray(data.variables["abar_before_unload"].values), data.attr("dimensionless_k"))
+    want = plotting.resonance_crossings(data.amplitude.values, [4.0, 12.0], fnc)
+    assert want
+    np.testing.assert_allclose(np.column_stack([locus.get_xdata(), locus.get_ydata()]), want)
 
 
 def test_map_needs_pull_offs_and_a_2d_grid(files):
@@ -223,6 +238,27 @@ def test_radius_force_with_averaged_histories(files):
     assert len(fig.axes[0].lines) == len(data.histories) + 2 == 7
 
 
+@pytest.mark.parametrize("kind", ["averaged", "raw", "physical"])
+def test_radius_force_reference_curves_end_inside_the_axes(files, kind):
+    """The JKR and Hertz curves run from a = 0 to the most compressive force drawn (the
+    preload) and the axes hold them whole: nothing cut at the left edge."""
+    data = plotting.load_result(files[kind])
+    ax = plotting.radius_force_figure(data).axes[0]
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    curves = [ln for ln in ax.lines if ln.get_label() in ("JKR, quasi-static (G = 1)",
+                                                          "Hertz (no adhesion)")]
+    assert len(curves) == 2
+    drawn = [ln for ln in ax.lines if ln not in curves and len(ln.get_xdata())]
+    f_min = min(np.nanmin(ln.get_xdata()) for ln in drawn)
+    for ln in curves:
+        x, y = np.asarray(ln.get_xdata()), np.asarray(ln.get_ydata())
+        assert x0 < x.min() and x.max() < x1 and y0 <= y.min() and y.max() < y1
+        assert x.min() == pytest.approx(min(f_min, 0.0), rel=1e-9)
+    for ln in drawn:  # and every history whole
+        assert x0 < np.nanmin(ln.get_xdata()) and np.nanmax(ln.get_xdata()) < x1
+        assert np.nanmax(ln.get_ydata()) < y1
+
+
 def test_radius_force_with_raw_histories_adds_the_oscillating_trace(files):
     data = plotting.load_result(files["raw"])
     assert data.history_mode == "raw"
@@ -262,13 +298,18 @@ def test_time_history_marks_the_protocol_events(files):
 def test_physical_runs_are_drawn_in_physical_units(files, tmp_path):
     data = plotting.load_result(files["physical"])
     assert data.physical
-    assert labels(plotting.pull_off_curves(data)) == {"vibration amplitude [um]",
+    assert labels(plotting.pull_off_curves(data)) == {"vibration amplitude [µm]",
                                                       "pull-off force [N]"}
     assert labels(plotting.enhancement_map(data)) == {
-        "vibration amplitude [um]", "vibration frequency [Hz]",
+        "vibration amplitude [µm]", "vibration frequency [Hz]",
         "pull-off enhancement over the JKR value 3/2 [1]"}
     assert labels(plotting.radius_force_figure(data)) == {
         "period-averaged spring reaction [N]", "period-averaged contact radius [mm]"}
+    assert "X = 20 µm, f = 200 Hz" in legend_texts(plotting.radius_force_figure(data))
+    # the second resonance range of the map's title has its unit too
+    title = plotting.enhancement_map(data).axes[0].get_title().replace("\n", " ")
+    assert re.search(r"f_nc\(ā before unloading\) = [0-9.]+–[0-9.]+ Hz \(below the map\)",
+                     title), title
     fig = plotting.time_history_figure(data)
     assert fig.axes[1].get_xlabel() == "time [s]"
     assert "unloading starts (t = 0.1 s)" in legend_texts(fig)
@@ -365,6 +406,14 @@ def test_resonance_curves_of_a_preload_study(preload_file):
         np.asarray(data.status())[0] == 9])
 
 
+def test_resonance_legend_writes_micrometres(preload_file):
+    data = plotting.load_result(preload_file)
+    a = data.variables["amplitude"]
+    data.variables["amplitude"] = plotting.Quantity(a.values, "um", a.long_name, a.dims)
+    texts = legend_texts(plotting.make_figure("resonance", data))
+    assert "X = 0.05 µm" in texts and not [t for t in texts if " um" in t]
+
+
 def test_a_preload_study_has_no_pull_off_figures(preload_file, tmp_path):
     result = invoke_plot(preload_file, "-o", tmp_path)
     assert result.exit_code == 0
@@ -375,3 +424,76 @@ def test_a_preload_study_has_no_pull_off_figures(preload_file, tmp_path):
     assert "pull_off: the preload results have no pull-off" in asked.output
     other = invoke_plot(preload_file, "-o", tmp_path, "--kind", "resonance", "--kind", "map")
     assert other.exit_code == 0 and "map skipped" in other.stderr
+
+
+# ------------------------------------------------------------------------------ N-D files
+@pytest.fixture(scope="module")
+def nd_files(tmp_path_factory) -> dict:
+    """Files of the format-2 writer: a physical 2 x 2 x 2 grid over v0_um_per_s,
+    amplitude_um and frequency_Hz (v0 first, to test the axis order) with the shui2020
+    companion model in a group, and a points list."""
+    folder = tmp_path_factory.mktemp("nd")
+    text = physical_config(folder / "nd.toml").read_text()
+    text = text.replace("[grid]", '[model]\nkind = ["full", "shui2020"]\n\n'
+                                  "[grid]\nv0_um_per_s = [44.5, 178.0]")
+    (folder / "nd.toml").write_text(text)
+    (folder / "scenes.csv").write_text("amplitude_um,frequency_Hz,preload_mN\n0,200,-250\n"
+                                       "20,200,-250\n20,300,-150\n", encoding="utf-8")
+    points = physical_config(folder / "points.toml").read_text()
+    points = points[:points.index("[grid]")] + '[grid]\npoints = "scenes.csv"\n'
+    (folder / "points.toml").write_text(points)
+    return {"nd": run_sweep(folder / "nd.toml", folder / "nd.h5", "output.histories=averaged"),
+            "points": run_sweep(folder / "points.toml", folder / "points.h5")}
+
+
+def test_a_selected_slice_of_a_written_3d_file_is_what_the_figures_draw(nd_files, tmp_path):
+    xr = pytest.importorskip("xarray")
+    path = nd_files["nd"]
+    data = plotting.load_result(path, {"v0_um_per_s": 170.0})
+    assert data.selection == {"v0_um_per_s": (1, 178.0)}
+    with xr.open_dataset(path, engine="h5netcdf") as ds:
+        want = ds.pull_off_N.sel(v0_um_per_s=178.0).transpose("amplitude_um", "frequency_Hz")
+        want = want.values
+        other = ds.pull_off_N.sel(v0_um_per_s=44.5).transpose("amplitude_um", "frequency_Hz")
+        assert not np.allclose(want, other.values)  # the slices differ: the test can fail
+    ax = plotting.pull_off_curves(data).axes[0]
+    curves = [ln.get_ydata() for ln in ax.lines if ln.get_marker() == "o"
+              and len(ln.get_xdata()) == 2]
+    np.testing.assert_allclose(np.array(curves).T, want)
+    assert ax.get_title().endswith("\nv0_um_per_s = 178")
+    # the companion model's group is sliced the same way
+    with xr.open_dataset(path, engine="h5netcdf", group="shui2020") as group:
+        shui = group.pull_off_N.sel(v0_um_per_s=178.0).transpose("amplitude_um",
+                                                                 "frequency_Hz").values
+    dotted = [ln.get_ydata() for ln in ax.lines if ln.get_linestyle() == ":"
+              and len(ln.get_xdata()) == 2]
+    np.testing.assert_allclose(np.array(dotted).T, shui)
+    assert data.attr("dimensionless_v0") == pytest.approx(
+        178.0 / 44.5 * plotting.load_result(path).attr("dimensionless_v0"))
+    # the histories of that slice only, each the point's own
+    assert sorted(data.histories) == [(0, 0), (1, 0), (1, 1)]
+    for (i, j), name in data.histories.items():
+        assert name.startswith("p1_")  # v0 is the first axis
+    result = invoke_plot(path, "-o", tmp_path, "--select", "v0_um_per_s=178")
+    assert result.exit_code == 0, result.output
+    assert result.stderr == ""
+    assert [Path(p).name for p in result.stdout.split()] == [
+        "nd_map.png", "nd_pull_off.png", "nd_radius_force.png", "nd_history.png"]
+    noted = invoke_plot(path, "-o", tmp_path, "--kind", "map")
+    assert noted.stderr.splitlines() == [
+        "note: v0_um_per_s has 2 values; plotting v0_um_per_s = 44.5 (choose with --select "
+        "v0_um_per_s=VALUE)"]
+
+
+def test_a_written_points_file_draws_pull_off_markers(nd_files, tmp_path):
+    data = plotting.load_result(nd_files["points"])
+    assert data.grid_kind == "points"
+    ax = plotting.pull_off_curves(data).axes[0]
+    marks = {ln.get_label(): list(ln.get_xdata()) for ln in ax.lines
+             if ln.get_marker() == "o" and len(ln.get_xdata())}
+    assert marks == {"f = 200 Hz": [0.0, 20.0], "f = 300 Hz": [20.0]}
+    assert "also varying between points: preload_mN" in ax.get_title()
+    result = invoke_plot(nd_files["points"], "-o", tmp_path)
+    assert result.exit_code == 0
+    assert [Path(p).name for p in result.stdout.split()] == ["points_pull_off.png"]
+    assert len(result.stderr.splitlines()) == 1 and "product grid" in result.stderr

@@ -42,8 +42,12 @@ class BadInput(click.ClickException):
                    "this value of the axis KEY (a dimension name, e.g. v0_um_per_s=44.5; the "
                    "nearest grid value; repeatable) [default: each such axis's first value, "
                    "with a note].")
+@click.option("--map-variable", type=click.Choice(["enhancement", "vibration_gain"]),
+              default="enhancement", show_default=True,
+              help="What the map draws: the pull-off over the JKR value 3/2, or over the "
+                   "pull-off without vibration of the same scene (needs amplitude 0 in the grid).")
 @click.option("-q", "--quiet", is_flag=True, help="No notes on stderr.")
-def plot(result, output_dir, fmt, measured, kinds, selections, quiet):
+def plot(result, output_dir, fmt, measured, kinds, selections, map_variable, quiet):
     """Draw the figures of the result file RESULT into <stem>_<kind>.<format>.
 
     Kinds: map (enhancement over amplitude x frequency with the contact resonance),
@@ -71,7 +75,7 @@ def plot(result, output_dir, fmt, measured, kinds, selections, quiet):
     figures, reasons = {}, {}
     for kind in kinds or plotting.default_kinds(data):
         try:
-            figures[kind] = plotting.make_figure(kind, data, points)
+            figures[kind] = plotting.make_figure(kind, data, points, map_variable)
         except plotting.MissingData as exc:
             reasons[kind] = str(exc)
     if not figures:

@@ -28,8 +28,7 @@ POINT_VARIABLES = (
                   "pull-off force, max of the period-averaged spring reaction / (pi R dgamma0)"),
     PointVariable("enhancement", "f8", "1", "pull-off enhancement over the JKR value 3/2"),
     PointVariable("vibration_gain", "f8", "1",
-                  "pull-off / pull-off without vibration of the same scene (NaN where the grid "
-                  "has no amplitude-0 point of that scene, or either did not detach)"),
+                  "pull-off / pull-off without vibration of the same scene"),
     PointVariable("abar_before_unload", "f8", "1",
                   "period-averaged contact radius over the last period before unloading / a_r"),
     PointVariable("fbar_before_unload", "f8", "1",
@@ -88,6 +87,10 @@ def variable_attrs(var: PointVariable) -> dict:
     """Extra attributes of a variable (the flags of ``status`` and ``method``)."""
     if var.name == "status":
         return flag_attributes()
+    if var.name == "vibration_gain":
+        return {"comment": "NaN where the grid has no amplitude-0 point of the same scene, or "
+                           "where either pull-off is not defined (see status); filled in once "
+                           "the points are stored"}
     if var.name == "method":
         return {"flag_values": list(range(len(METHOD_CODES) + 1)),
                 "flag_meanings": _METHOD_MEANINGS}

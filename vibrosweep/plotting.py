@@ -656,7 +656,12 @@ def _jkr_hertz(ax, force_min: float, result: ResultData) -> float:
 
 
 # ============================================================================ 1. the map
-def enhancement_map(result: ResultData):
+#: Variables the map can draw (``plot --map-variable``) and their titles.
+MAP_VARIABLES = {"enhancement": "pull-off enhancement",
+                 "vibration_gain": "vibration gain: pull-off / pull-off without vibration"}
+
+
+def enhancement_map(result: ResultData, variable: str = "enhancement"):
     """Enhancement F̄_po/(3/2) over amplitude × frequency: one cell per grid point, coloured on
     a log scale (and its value written in it on grids up to ANNOTATE_CELLS cells a side), with
     the linear contact resonance drawn over it.
@@ -679,9 +684,9 @@ def enhancement_map(result: ResultData):
     if a_ax.values.size < 2 or f_ax.values.size < 2:
         raise MissingData(f"the map needs at least 2 amplitudes and 2 frequencies, the file has "
                           f"{a_ax.values.size} x {f_ax.values.size}")
-    enh = result.variables.get("enhancement")
+    enh = result.variables.get(variable)
     if enh is None:
-        raise MissingData("no 'enhancement' variable")
+        raise MissingData(f"no {variable!r} variable")
     values = np.asarray(enh.values, dtype=float)
     good = np.isfinite(values) & (values > 0)
     if not good.any():
@@ -771,7 +776,8 @@ def enhancement_map(result: ResultData):
     _grid_ticks(ax.yaxis, y, (y_edges[0], y_edges[-1]))
     ax.set_xlabel(_wrap(a_ax.label))
     ax.set_ylabel(_wrap(f_ax.label))
-    ax.set_title(result.title("pull-off enhancement" + (f"\n{_wrap(note, 80)}" if note else "")),
+    ax.set_title(result.title(MAP_VARIABLES.get(variable, variable)
+                              + (f"\n{_wrap(note, 80)}" if note else "")),
                  fontsize=10)
     if handles:
         ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.8)
@@ -1219,10 +1225,14 @@ def default_kinds(result: ResultData) -> tuple[str, ...]:
     return tuple(k for k in KINDS if k != "resonance")
 
 
-def make_figure(kind: str, result: ResultData, measured: Measured | None = None):
-    """The figure of one kind (MissingData if the file cannot give it)."""
+def make_figure(kind: str, result: ResultData, measured: Measured | None = None,
+                map_variable: str = "enhancement"):
+    """The figure of one kind (MissingData if the file cannot give it); ``map_variable``:
+    what the map draws (:data:`MAP_VARIABLES`)."""
     if kind == "pull_off":
         return pull_off_curves(result, measured)
+    if kind == "map":
+        return enhancement_map(result, map_variable)
     return FIGURES[kind](result)
 
 

@@ -188,8 +188,8 @@ def test_the_vibration_gain_is_the_pull_off_over_the_no_vibration_pull_off(tmp_p
                                rtol=0, atol=0)
     assert (ds.vibration_gain.sel(amplitude=0.0) == 1.0).all()
     without_rest = vibrosweep.run(config(tmp_path, "[2.0]", "[25.0]"), jobs=1)
-    assert np.isnan(without_rest.vibration_gain.values).all()  # said in its long_name
-    assert "no amplitude-0 point" in without_rest.vibration_gain.attrs["long_name"]
+    assert np.isnan(without_rest.vibration_gain.values).all()  # said in its comment
+    assert "no amplitude-0 point" in without_rest.vibration_gain.attrs["comment"]
 
 
 def test_small_runs_advance_point_by_point():

@@ -497,3 +497,24 @@ def test_a_written_points_file_draws_pull_off_markers(nd_files, tmp_path):
     assert result.exit_code == 0
     assert [Path(p).name for p in result.stdout.split()] == ["points_pull_off.png"]
     assert len(result.stderr.splitlines()) == 1 and "product grid" in result.stderr
+
+
+def test_the_map_draws_the_vibration_gain_on_request(tmp_path):
+    """--map-variable vibration_gain colours each cell by pull-off / no-vibration pull-off."""
+    import vibrosweep
+    config = tmp_path / "gain.toml"
+    quickstart = Path(__file__).resolve().parents[2] / "configs" / "quickstart.toml"
+    config.write_text(quickstart.read_text().replace("rate = -1.0", "rate = -3.0"))
+    out = tmp_path / "gain.h5"
+    ds = vibrosweep.run(config, out, jobs=1)
+    from vibrosweep import plotting
+    fig = plotting.make_figure("map", plotting.load_result(out), None, "vibration_gain")
+    mesh = [c for c in fig.axes[0].collections if hasattr(c, "get_array")
+            and c.get_array() is not None and np.ma.count(c.get_array()) == ds.pull_off.size]
+    assert mesh, "no cell collection with one value per point"
+    drawn = np.sort(np.ma.filled(mesh[0].get_array(), np.nan).ravel())
+    np.testing.assert_allclose(drawn, np.sort(ds.vibration_gain.values.ravel()), rtol=0)
+    assert "vibration gain" in fig.axes[0].get_title()
+    result = CliRunner().invoke(main, ["plot", str(out), "--kind", "map", "--map-variable",
+                                       "vibration_gain", "-o", str(tmp_path), "-q"])
+    assert result.exit_code == 0, result.output

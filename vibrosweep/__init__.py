@@ -13,13 +13,7 @@ The public API (docs/python.md)::
 Errors: ConfigError, OutputError, BackendError, RunFailed, RunInterrupted
 (:mod:`vibrosweep.errors`).
 """
-from importlib.metadata import PackageNotFoundError, version as _version
-
-try:
-    __version__ = _version("vibrosweep")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.0.0+unknown"
-
+from .version import __version__
 from .api import Point, load_config, pull_off, run  # noqa: E402
 from .config import ConfigError, RunConfig  # noqa: E402
 from .errors import (BackendError, OutputError, RunFailed, RunInterrupted,  # noqa: E402

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from . import config as _config
-from .config import ConfigError, RunConfig
+from .config import ConfigError, RunConfig, sweepable_keys, config_from_dict
+from .config import load_config as _load_config_file
 from .options import BACKENDS, ExecutionOptions
 from .status import Status
 
@@ -30,13 +30,13 @@ def load_config(source, overrides: Sequence[str] = ()) -> RunConfig:
     """
     if isinstance(source, RunConfig):
         if overrides:
-            return _config.config_from_dict(source.resolved, source.source, overrides,
+            return config_from_dict(source.resolved, source.source, overrides,
                                             base_dir=source.base_dir)
         return source
     if isinstance(source, Mapping):
-        return _config.config_from_dict(dict(source), "<dict>", overrides)
+        return config_from_dict(dict(source), "<dict>", overrides)
     if isinstance(source, (str, Path)):
-        return _config.load_config(source, overrides)
+        return _load_config_file(source, overrides)
     raise ConfigError(f"config = {type(source).__name__}: must be a path to a TOML/YAML "
                       "file, a dict of its sections or a RunConfig")
 
@@ -138,7 +138,7 @@ def pull_off(config, *, model: str | None = None, **point) -> Point:
     grid = dict(data["grid"]) if "points" not in data["grid"] else {}
     if "points" in data["grid"]:  # a points grid: start from its first point
         grid = {k: v[0] for k, v in data["grid"]["points"].items()}
-    sweepable = _config._sweepable(cfg.units)
+    sweepable = sweepable_keys(cfg.units)
     for key, value in point.items():
         if key not in sweepable:
             raise ConfigError(f"{cfg.source}: pull_off({key}=...): not a key of this "
@@ -158,7 +158,7 @@ def pull_off(config, *, model: str | None = None, **point) -> Point:
                               f"pull_off({key}=...) one of them")
         grid[key] = values[0]
     data["grid"] = grid
-    single = _config.config_from_dict(data, cfg.source, base_dir=cfg.base_dir)
+    single = config_from_dict(data, cfg.source, base_dir=cfg.base_dir)
     specs = model_specs(single.model, single.study, single.units == "physical")
     names = [s.name for s in specs]
     spec = specs[0] if model is None else (

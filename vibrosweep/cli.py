@@ -27,7 +27,7 @@ from pathlib import Path
 import click
 from click.core import ParameterSource
 
-from . import __version__
+from .version import __version__
 from .config import ConfigError, load_config
 from .errors import BackendError, OutputError, RunFailed, RunInterrupted
 from .options import BACKENDS, ExecutionOptions

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import click
 
-from . import __version__
+from .version import __version__
 from .characterisation import (CampaignError, FitError, calibrate, load_campaign,
                                read_campaign_data, with_settings)
 from .characterisation.campaign import SynthSettings

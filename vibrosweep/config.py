@@ -452,8 +452,9 @@ _AXIS_INFO = {
 }
 
 
-def _sweepable(units: str) -> dict:
-    """key -> section of every key a ``[grid]`` of this unit system may sweep."""
+def sweepable_keys(units: str) -> dict:
+    """key -> section ("vibration", "parameters", "protocol") of every key a ``[grid]`` of
+    this unit system ("dimensionless" or "physical") may sweep."""
     params = _DIMENSIONLESS_PARAMETERS if units == "dimensionless" else tuple(_PHYSICAL_PARAMETERS)
     out = dict.fromkeys(_GRID_KEYS[units], "vibration")
     out.update(dict.fromkeys(params, "parameters"))
@@ -469,8 +470,8 @@ def _axis_info(key: str, units: str) -> tuple[str, str, str]:
 
 def _grid_tables(r: _Reader, table: dict, units: str, base_dir: Path):
     """The grid's {key: [values]} in the config's order, and its kind ("product"/"points")."""
-    sweepable = _sweepable(units)
-    other = _sweepable(_other(units))
+    sweepable = sweepable_keys(units)
+    other = sweepable_keys(_other(units))
     allowed = (*sweepable, "points")
     amp_key, freq_key = _GRID_KEYS[units]
     r.keys("grid", table, allowed, () if "points" in table else (amp_key, freq_key),
@@ -591,7 +592,7 @@ def _build_grid(r: _Reader, units: str, values: dict, kind: str, parameter_table
                 protocol_table: dict):
     """The Grid, and the first combination's (units, params, rig, scales, protocol,
     resolved parameters, resolved protocol)."""
-    sweepable = _sweepable(units)
+    sweepable = sweepable_keys(units)
     amp_key, freq_key = _GRID_KEYS[units]
     for key in values:
         section = sweepable[key]
@@ -769,7 +770,7 @@ def config_from_dict(data: dict, source: str = "<dict>", overrides: Sequence[str
         values, kind = _grid_tables(r, sections["grid"], units, base)
         grid, (resolved_parameters, resolved_protocol) = _build_grid(
             r, units, values, kind, parameter_table, sections["protocol"])
-        for key, section in _sweepable(units).items():  # swept keys live in the grid only
+        for key, section in sweepable_keys(units).items():  # swept keys live in the grid only
             if key in values:
                 {"parameters": resolved_parameters, "protocol": resolved_protocol,
                  "vibration": {}}[section].pop(key, None)

@@ -20,7 +20,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from . import __version__
+from .version import __version__
 from .config import RunConfig, config_fingerprint, resolved_json
 from .errors import OutputError, RunFailed, RunInterrupted
 from .grid import POINT_DIM, Grid, boxes, representatives, source_groups

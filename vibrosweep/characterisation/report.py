@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from ..version import __version__
 from ..config import config_from_dict
 from .campaign import Campaign
 from .fit import (PARAMETER_UNITS, PARAMETERS, FitResult, effective_work_of_adhesion)

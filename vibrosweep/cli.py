@@ -108,8 +108,12 @@ def entry() -> None:
 @click.option("--set", "overrides", multiple=True, metavar="SECTION.KEY=VALUE",
               help="Override a config value (repeatable), e.g. --set solver.rtol=1e-8.")
 @click.option("--json", "as_json", is_flag=True,
-              help="Print one JSON object per grid point to stdout as points finish.")
-@click.option("-q", "--quiet", is_flag=True, help="No progress bar and no messages on stderr.")
+              help="Print one JSON object per point on stdout once it is stored (its axes and "
+                   "every variable of the file). A closed stdout (| head) ends the run "
+                   "quietly with exit code 141, the finished points kept.")
+@click.option("-q", "--quiet", is_flag=True,
+              help="stdout: data only; stderr: only errors that stop the command (no bar, "
+                   "notes or summary; a --fail-on verdict is the exit code alone).")
 @click.option("--overwrite", is_flag=True,
               help="Replace the output file (another config's, or this one's progress) instead "
                    "of resuming it.")
@@ -248,7 +252,7 @@ def _run(cfg, output, overwrite, n_jobs, as_json, quiet):
 
     def start(total):
         if total and _kernel_cache_cold():
-            _echo_err("compiling the solver (first run only, ~10-30 s)", quiet)
+            _echo_err("compiling the solver (first run only, ~10 s)", quiet)
         progress.start(total)
 
     reporter = Reporter(message=lambda text: _echo_err(text, quiet), start=start,

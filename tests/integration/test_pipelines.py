@@ -198,3 +198,15 @@ def test_small_runs_advance_point_by_point():
     of up to 8 for throughput."""
     assert _chunk_size(24, 2) == 1 and _chunk_size(32, 2) == 1
     assert _chunk_size(10_000, 2) == 8
+
+
+def test_fit_quiet_keeps_stdout_for_data_and_stderr_empty(tmp_path):
+    campaign = Path(__file__).resolve().parents[2] / "configs" / "campaign" / "campaign.toml"
+    params = tmp_path / "fitted.toml"
+    result = subprocess.run([str(VIBROSWEEP), "fit", str(campaign), "--json", "-q",
+                             "--write-params", str(params)], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == ""
+    assert "parameters" in json.loads(result.stdout)  # stdout: the data, whole
+    assert params.exists()

@@ -105,7 +105,6 @@ def write_config(folder: Path, name: str, amplitude: str, num: int) -> Path:
 def mark_done(path: Path, fraction: float) -> int:
     """Mark the first ``fraction`` of the points of a new file done (status 1, a pull-off)."""
     import h5py
-    import numpy as np
     with h5py.File(path, "r+") as f:
         status = f["status"][()]
         n = int(fraction * status.size)

@@ -64,3 +64,13 @@ def config_text(data: dict) -> str:
         return _json.dumps(v)
     return "".join(f"[{section}]\n" + "".join(f"{k} = {value(v)}\n" for k, v in table.items())
                    + "\n" for section, table in data.items())
+
+
+@pytest.fixture
+def write_config(tmp_path):
+    """A function (config dict, name="config") -> the path of it written as TOML in tmp_path."""
+    def write(data, name="config"):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(config_text(data))
+        return path
+    return write

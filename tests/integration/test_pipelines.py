@@ -21,29 +21,13 @@ import vibrosweep
 VIBROSWEEP = Path(sys.executable).with_name("vibrosweep")  # the console script of this venv
 pytestmark = pytest.mark.skipif(not VIBROSWEEP.exists(), reason=f"{VIBROSWEEP} not installed")
 
-STUDY = """[parameters]
-units = "dimensionless"
-k = 0.0774
-zeta = 0.0317
-v0 = 9.168e-4
-alpha = 0.531
-preload = -6.547
-rate = -3.0
-
-[protocol]
-vibration_on = 5.0
-unloading_start = 20.0
-
-[grid]
-amplitude = {amplitudes}
-frequency = {frequencies}
-"""
-
-
-def config(tmp_path, amplitudes="[0.0, 2.0, 4.0]", frequencies="[16.62, 25.0]", extra=""):
-    path = tmp_path / "study.toml"
-    path.write_text(STUDY.format(amplitudes=amplitudes, frequencies=frequencies) + extra)
-    return path
+@pytest.fixture
+def config(study_config, write_config):
+    """A function (amplitudes, frequencies, **extra sections) -> a study config file."""
+    def make(amplitudes=(0.0, 2.0, 4.0), frequencies=(16.62, 25.0), **sections):
+        data = study_config({"amplitude": list(amplitudes), "frequency": list(frequencies)})
+        return write_config({**data, **sections}, "study")
+    return make
 
 
 def children_of(pid: int) -> list[int]:
@@ -52,8 +36,8 @@ def children_of(pid: int) -> list[int]:
     return [int(p) for p in out.split()]
 
 
-def test_a_pipe_closed_by_head_ends_quietly_with_141_and_keeps_the_points(tmp_path):
-    cfg = config(tmp_path, "[2.0, 3.0, 4.0, 5.0]", "[16.62, 20.0, 25.0]")
+def test_a_pipe_closed_by_head_ends_quietly_with_141_and_keeps_the_points(tmp_path, config):
+    cfg = config([2.0, 3.0, 4.0, 5.0], [16.62, 20.0, 25.0])
     out = tmp_path / "out.h5"
     shell = (f"'{VIBROSWEEP}' run '{cfg}' -o '{out}' --json 2>'{tmp_path}/err.txt' | head -1 "
              f">'{tmp_path}/head.txt'; echo ${{PIPESTATUS[0]}}")
@@ -71,8 +55,28 @@ def test_a_pipe_closed_by_head_ends_quietly_with_141_and_keeps_the_points(tmp_pa
     assert status_codes[i, j] != 0
 
 
-def test_ctrl_c_once_every_point_is_stored_exits_0_without_a_traceback(tmp_path):
-    cfg = config(tmp_path, "[4.0]", "[25.0]")
+def test_a_closed_stdout_ends_the_workers_too(tmp_path, config):
+    """The reader closes the pipe after one row (as head does): exit 141, and the loky
+    workers the run had started are gone soon after."""
+    cfg = config([2.0, 3.0, 4.0, 5.0], [16.62, 20.0, 25.0])
+    with subprocess.Popen([str(VIBROSWEEP), "run", str(cfg), "-o", str(tmp_path / "o.h5"),
+                           "--json", "-j", "2"], stdout=subprocess.PIPE,
+                          stderr=subprocess.PIPE, text=True) as proc:
+        proc.stdout.readline()
+        workers = children_of(proc.pid)
+        proc.stdout.close()
+        err = proc.stderr.read()
+        assert proc.wait(timeout=60) == 141, err
+    assert workers, "the run had started no workers"
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and any(Path(f"/proc/{w}").exists() for w in workers):
+        time.sleep(0.1)
+    assert not any(Path(f"/proc/{w}").exists() for w in workers)
+    assert "Traceback" not in err and "Warning" not in err
+
+
+def test_ctrl_c_once_every_point_is_stored_exits_0_without_a_traceback(tmp_path, config):
+    cfg = config([4.0], [25.0])
     for attempt in range(3):
         out = tmp_path / f"out{attempt}.h5"
         with subprocess.Popen([str(VIBROSWEEP), "run", str(cfg), "-o", str(out), "-j", "2"],
@@ -91,8 +95,8 @@ def test_ctrl_c_once_every_point_is_stored_exits_0_without_a_traceback(tmp_path)
         assert proc.returncode == 0, err
 
 
-def test_a_ctrl_c_before_the_end_still_exits_130_and_says_what_is_kept(tmp_path):
-    cfg = config(tmp_path, "[2.0, 3.0, 4.0, 5.0]", "[16.62, 20.0, 25.0]")
+def test_a_ctrl_c_before_the_end_still_exits_130_and_says_what_is_kept(tmp_path, config):
+    cfg = config([2.0, 3.0, 4.0, 5.0], [16.62, 20.0, 25.0])
     out = tmp_path / "out.h5"
     with subprocess.Popen([str(VIBROSWEEP), "run", str(cfg), "-o", str(out), "-j", "1",
                            "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -103,8 +107,8 @@ def test_a_ctrl_c_before_the_end_still_exits_130_and_says_what_is_kept(tmp_path)
     assert proc.returncode == 130 and "interrupted: " in err and "Traceback" not in err
 
 
-def test_stored_points_stream_as_the_same_json_rows(tmp_path):
-    cfg = config(tmp_path)
+def test_stored_points_stream_as_the_same_json_rows(tmp_path, config):
+    cfg = config()
     out = tmp_path / "out.h5"
     first = subprocess.run([str(VIBROSWEEP), "run", str(cfg), "-o", str(out), "--json", "-q"],
                            capture_output=True, text=True, timeout=120)
@@ -137,8 +141,8 @@ def test_stored_points_stream_as_the_same_json_rows(tmp_path):
     assert {"t_pull_off", "abar_at_pull_off", "fbar_before_unload"} <= set(rows[0])
 
 
-def test_quiet_means_data_on_stdout_and_nothing_else_on_stderr(tmp_path):
-    cfg = config(tmp_path, "[4.0]", "[25.0]", "\n[solver]\nmax_wall_seconds = 1e-6\n")
+def test_quiet_means_data_on_stdout_and_nothing_else_on_stderr(tmp_path, config):
+    cfg = config([4.0], [25.0], solver={"max_wall_seconds": 1e-6})
     out = tmp_path / "out.h5"
     result = subprocess.run([str(VIBROSWEEP), "run", str(cfg), "-o", str(out), "--json", "-q",
                              "--fail-on", "failed"], capture_output=True, text=True, timeout=120)
@@ -170,8 +174,8 @@ def _pty_run(args, timeout=120.0):
     return proc.wait(timeout=30), out.decode("utf-8", "replace")
 
 
-def test_a_terminal_without_a_size_gets_a_bar_whose_clock_ticks(tmp_path):
-    cfg = config(tmp_path, "[2.0, 4.0]", "[16.62, 25.0]")
+def test_a_terminal_without_a_size_gets_a_bar_whose_clock_ticks(tmp_path, config):
+    cfg = config([2.0, 4.0], [16.62, 25.0])
     code, text = _pty_run([str(VIBROSWEEP), "run", str(cfg), "-o", str(tmp_path / "o.h5")])
     assert code == 0, text
     assert "0/4 [00:00" in text and "4/4 [" in text, text  # a bar, though the pty has no size
@@ -179,15 +183,15 @@ def test_a_terminal_without_a_size_gets_a_bar_whose_clock_ticks(tmp_path):
     assert "0/4 [00:01" in text, text
 
 
-def test_the_vibration_gain_is_the_pull_off_over_the_no_vibration_pull_off(tmp_path):
-    cfg = config(tmp_path)
+def test_the_vibration_gain_is_the_pull_off_over_the_no_vibration_pull_off(tmp_path, config):
+    cfg = config()
     out = tmp_path / "gain.h5"
     ds = vibrosweep.run(cfg, out, jobs=1)
     rest = ds.pull_off.sel(amplitude=0.0)
     np.testing.assert_allclose(ds.vibration_gain.values, (ds.pull_off / rest).values,
                                rtol=0, atol=0)
     assert (ds.vibration_gain.sel(amplitude=0.0) == 1.0).all()
-    without_rest = vibrosweep.run(config(tmp_path, "[2.0]", "[25.0]"), jobs=1)
+    without_rest = vibrosweep.run(config([2.0], [25.0]), jobs=1)
     assert np.isnan(without_rest.vibration_gain.values).all()  # said in its comment
     assert "no amplitude-0 point" in without_rest.vibration_gain.attrs["comment"]
 

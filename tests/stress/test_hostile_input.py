@@ -11,8 +11,6 @@ the config handling only.
 from __future__ import annotations
 
 import json
-import math
-import os
 import random
 import subprocess
 import sys

@@ -35,7 +35,7 @@ from hypothesis import strategies as st
 from vibrosweep.parameters import (REFERENCE_RIG, DimensionlessParameters, Protocol, Vibration,
                                    to_dimensionless)
 from vibrosweep.physics import initial_state
-from vibrosweep.solvers import PointResult, SolverOptions, select_method, solve
+from vibrosweep.solvers import SolverOptions, select_method, solve
 from vibrosweep.status import Status
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -186,3 +186,20 @@ def test_a_format_1_file_is_not_resumed(tmp_path):
             "grid": {"amplitude": [0.0, 2.0], "frequency": [10.0, 20.0]}}
     with pytest.raises(vibrosweep.OutputError, match="format version 1"):
         vibrosweep.run(data, tmp_path / "old.h5", jobs=1)
+
+
+def test_info_and_json_rows_of_an_nd_file_name_every_axis(tmp_path):
+    data = {"parameters": without(STUDY, "v0"), "protocol": PROTOCOL,
+            "grid": {"v0": [9.168e-4, 2e-3], "amplitude": [4.0], "frequency": [25.0]}}
+    (tmp_path / "nd.toml").write_text(toml(data))
+    out = tmp_path / "nd.h5"
+    result = CliRunner().invoke(main, ["run", str(tmp_path / "nd.toml"), "-o", str(out), "-q",
+                                       "-j", "1", "--json"])
+    assert result.exit_code == 0, result.output
+    rows = [json.loads(line) for line in result.output.splitlines()]
+    assert sorted(r["v0"] for r in rows) == [9.168e-4, 2e-3]
+    info = CliRunner().invoke(main, ["info", str(out), "--json"])
+    summary = json.loads(info.output)
+    assert summary["dims"] == ["v0", "amplitude", "frequency"] and summary["shape"] == [2, 1, 1]
+    assert summary["done"] == 2 and summary["format_version"] == 2
+    assert summary["grid"]["v0"] == [9.168e-4, 2e-3]

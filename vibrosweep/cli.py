@@ -64,8 +64,7 @@ def _pipe_closed() -> None:
 class _LazyGroup(click.Group):
     """A command group whose commands from other modules are imported only when one of them
     runs (click's documented lazy-loading pattern): ``fit`` pulls in scipy.optimize and
-    scipy.stats, ``plot`` the figure code; ``vibrosweep run`` starts without them (measured:
-    ``run --help`` 1.6 s before, most of it those imports)."""
+    scipy.stats, ``plot`` the figure code; ``vibrosweep run`` starts without them."""
 
     #: command name -> (module, attribute)
     lazy = {"fit": ("vibrosweep.cli_fit", "fit"), "synth": ("vibrosweep.cli_fit", "synth"),

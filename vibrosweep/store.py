@@ -679,10 +679,10 @@ _DEFERRED_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 def _interrupts_deferred():
     """Hold SIGINT and SIGTERM until the block is done, then act on them (main thread only).
 
-    Why: a Ctrl-C between a point's values and its status left a pending point with the
-    values of a finished one (measured: a pull-off at a point of status 0 in about 1 of 9
-    interrupted runs). The status still told the truth, but a reader who does not look at it
-    would take the number. A point's writes take milliseconds; the signal is acted on right
+    Why: a Ctrl-C between a point's values and its status would leave a pending point with
+    the values of a finished one: the status would still tell the truth, but a reader who does
+    not look at it would take the number. A point's writes take milliseconds; the signal is
+    acted on right
     after them, as the handler that was installed would have. Blocking the signal with
     ``pthread_sigmask`` is not enough: another thread (tqdm's monitor) receives it and Python
     raises KeyboardInterrupt in the main thread anyway, or inside a finaliser where it is
@@ -824,9 +824,9 @@ def _create_layout(file: h5py.File, axes, variables, extra, attrs) -> None:
 def _history_bytes(history: Mapping[str, np.ndarray]) -> int:
     """An upper bound of what one history adds to the file [bytes].
 
-    Measured (HDF5 2.0, h5py 3.16): the data plus the ``sample`` index, plus 0.2-1.7 kB of
-    metadata per dataset; the first history of a file adds 11.6 kB (heap and B-tree of the
-    group). So: data + 2 kB per dataset + 16 kB.
+    The data plus the ``sample`` index, plus up to 2 kB of metadata per dataset and 16 kB for
+    the group's heap and B-tree (the sizes HDF5 2.0 / h5py 3.16 write: docs/output.md,
+    Histories).
     """
     arrays = [np.asarray(a) for a in history.values()]
     n = max((a.size for a in arrays), default=0)

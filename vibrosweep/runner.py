@@ -502,6 +502,9 @@ def _compute(cfg: RunConfig, store: ResultStore, jobs: int, reporter: Reporter,
                                 outcome.message)
             computed += len(chunk)
             reporter.advance(len(chunk))
+        for view in views.values():  # derived from stored points: recomputed on resume
+            if "vibration_gain" in view.variables:
+                _update_vibration_gain(grid, view)
     except BrokenPipeError:  # the reader of the rows went away: the caller's to handle
         chunks.close()
         stop_workers()
@@ -533,9 +536,6 @@ def _compute(cfg: RunConfig, store: ResultStore, jobs: int, reporter: Reporter,
         chunks.close()
         stop_workers()
         raise
-    for name, view in views.items():
-        if "vibration_gain" in view.variables:
-            _update_vibration_gain(grid, view)
     return computed, copied
 
 

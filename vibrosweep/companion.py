@@ -32,8 +32,9 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq, minimize_scalar
 
 from .parameters import DimensionlessParameters, Protocol, Vibration, default_end_time
-from .physics import (JKR_PULL_OFF_RADIUS, equilibrium_radius, hertz_force, initial_state,
-                      jkr_contact_stiffness, jkr_force, jkr_indentation)
+from .physics import (JKR_PULL_OFF_RADIUS, equilibrium_radius, gent_schultz_rate,
+                      gent_schultz_slope, hertz_force, initial_state, jkr_contact_stiffness,
+                      jkr_force, jkr_indentation)
 from .status import Status
 
 #: The high-frequency run counts as detached when the contact radius falls to this [-]
@@ -52,24 +53,6 @@ HIGH_FREQUENCY_METHODS = ("LSODA", "Radau")
 
 
 # ============================================================================ 1. high frequency
-def _gent_schultz_rate(g: float, v0: float, inv_alpha: float) -> float:
-    """Scalar :func:`vibrosweep.physics.crack_growth_rate`, dã/dt̃ [-] (no array overhead)."""
-    if g > 1.0:
-        return -v0 * (g - 1.0) ** inv_alpha
-    if g < 1.0:
-        return v0 * (1.0 / g - 1.0) ** inv_alpha
-    return 0.0
-
-
-def _gent_schultz_slope(g: float, v0: float, inv_alpha: float) -> float:
-    """d(dã/dt̃)/dG of the Gent–Schultz law [-]."""
-    if g > 1.0:
-        return -v0 * inv_alpha * (g - 1.0) ** (inv_alpha - 1.0)
-    if g < 1.0:
-        return -v0 * inv_alpha * (1.0 / g - 1.0) ** (inv_alpha - 1.0) / (g * g)
-    return -v0 * inv_alpha if inv_alpha == 1.0 else 0.0
-
-
 def unloading_indentation(t, delta0: float, params: DimensionlessParameters,
                           protocol: Protocol):
     """Mean indentation of the high-frequency model, δ̄(t̃) = δ̃0 + r̃ (t̃ − t̃_u)⁺ [-].
@@ -135,7 +118,7 @@ def high_frequency_rhs(t: float, a, params: DimensionlessParameters, vibration: 
     s = a * a - delta
     if not (a > 0.0 and s > 0.0):
         return np.array([math.nan])
-    return np.array([_gent_schultz_rate(3.0 * s * s / (8.0 * a), params.v0, 1.0 / params.alpha)])
+    return np.array([gent_schultz_rate(3.0 * s * s / (8.0 * a), params.v0, 1.0 / params.alpha)])
 
 
 def _augmented_system(params, vibration, protocol, delta0, mean_indentation):
@@ -154,7 +137,7 @@ def _augmented_system(params, vibration, protocol, delta0, mean_indentation):
         if not (a > 0.0 and s > 0.0):
             return np.array([math.nan, math.nan, math.nan])
         g = 3.0 * s * s / (8.0 * a)
-        return np.array([_gent_schultz_rate(g, v0, inv_alpha), -a ** 3 + 1.5 * a * s, a])
+        return np.array([gent_schultz_rate(g, v0, inv_alpha), -a ** 3 + 1.5 * a * s, a])
 
     def jac(t, y):
         a = y[0]
@@ -164,7 +147,7 @@ def _augmented_system(params, vibration, protocol, delta0, mean_indentation):
             return np.full((3, 3), math.nan)
         g = 3.0 * s * s / (8.0 * a)
         dg_da = 3.0 * s * (3.0 * a * a + d) / (8.0 * a * a)
-        return np.array([[_gent_schultz_slope(g, v0, inv_alpha) * dg_da, 0.0, 0.0],
+        return np.array([[gent_schultz_slope(g, v0, inv_alpha) * dg_da, 0.0, 0.0],
                          [1.5 * s, 0.0, 0.0],  # dF̃_c/dã = 1.5 (ã² − δ̃) at fixed δ̃
                          [1.0, 0.0, 0.0]])
 

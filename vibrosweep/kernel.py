@@ -51,6 +51,8 @@ import math
 import numpy as np
 from numba import njit
 
+from . import physics
+
 # ---- model array layout ---------------------------------------------------------------------
 M_K, M_ZETA, M_V0, M_INV_ALPHA, M_XB, M_FREQ, M_TON, M_TU, M_XK0, M_RATE, M_TEND, M_PERIOD = range(12)
 MODEL_SIZE = 12
@@ -104,6 +106,13 @@ _SQRT2 = math.sqrt(2.0)
 ROS_D = 1.0 / (2.0 + _SQRT2)
 ROS_E32 = 6.0 + _SQRT2
 
+#: The Gent–Schultz law dã/dt̃(G) and its slope d(dã/dt̃)/dG, compiled from their one
+#: definition in :mod:`vibrosweep.physics`. numba's cache of the functions below that call
+#: them is invalidated by edits of this file only, not of physics.py: after editing those two
+#: functions, touch this file (tests/unit/test_kernel.py compares the kernel with physics).
+gent_schultz_rate = njit(cache=True)(physics.gent_schultz_rate)
+gent_schultz_slope = njit(cache=True)(physics.gent_schultz_slope)
+
 
 @njit(cache=True)
 def threshold_time_scale(period):
@@ -151,12 +160,7 @@ def rhs(t, y, m, out):
     g = 3.0 * s * s / (8.0 * a)
     fc = -a * a * a + 1.5 * a * s
     acc = (fc - 4.0 / 3.0) / m[M_K] - 2.0 * m[M_ZETA] * v - (x - xk)
-    if g > 1.0:
-        da = -m[M_V0] * (g - 1.0) ** m[M_INV_ALPHA]
-    elif g < 1.0:
-        da = m[M_V0] * (1.0 / g - 1.0) ** m[M_INV_ALPHA]
-    else:
-        da = 0.0
+    da = gent_schultz_rate(g, m[M_V0], m[M_INV_ALPHA])
     if not (math.isfinite(acc) and math.isfinite(da)):
         return False
     out[0] = v
@@ -167,13 +171,7 @@ def rhs(t, y, m, out):
     if y.shape[0] == VARIATIONAL_SIZE:
         # variational equations S' = J S for the 3×3 sensitivity S = ∂y(t)/∂y(t0), row-major;
         # J as in :func:`jacobian`, whose zero entries are skipped here
-        p = m[M_INV_ALPHA]
-        if g > 1.0:
-            dda_dg = -m[M_V0] * p * (g - 1.0) ** (p - 1.0)
-        elif g < 1.0:
-            dda_dg = -m[M_V0] * p * (1.0 / g - 1.0) ** (p - 1.0) / (g * g)
-        else:
-            dda_dg = 0.0
+        dda_dg = gent_schultz_slope(g, m[M_V0], m[M_INV_ALPHA])
         j10 = -1.5 * a / m[M_K] - 1.0
         j11 = -2.0 * m[M_ZETA]
         j12 = 1.5 * s / m[M_K]
@@ -199,14 +197,7 @@ def jacobian(t, y, m, jac, dfdt):
     s = a * a - delta
     g = 3.0 * s * s / (8.0 * a)
     k = m[M_K]
-    p = m[M_INV_ALPHA]
-    v0 = m[M_V0]
-    if g > 1.0:
-        dda_dg = -v0 * p * (g - 1.0) ** (p - 1.0)
-    elif g < 1.0:
-        dda_dg = -v0 * p * (1.0 / g - 1.0) ** (p - 1.0) / (g * g)
-    else:
-        dda_dg = 0.0
+    dda_dg = gent_schultz_slope(g, m[M_V0], m[M_INV_ALPHA])
     dg_da = 0.375 * (4.0 * s - s * s / (a * a))
     dg_dd = -0.75 * s / a
     jac[0, 0] = 0.0

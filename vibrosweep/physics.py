@@ -70,26 +70,81 @@ def jkr_contact_stiffness(radius):
     return -dF / dd
 
 
-def crack_growth_rate(work_ratio, v0, alpha):
-    """Rate of change of the contact radius from the Gent–Schultz law, dã/dt̃ [-].
+def gent_schultz_rate(work_ratio: float, v0: float, inv_alpha: float) -> float:
+    """Rate of change of the contact radius from the Gent–Schultz law, dã/dt̃ [-], at one G.
 
-    The effective work of adhesion is Δγ_eff = Δγ0 (1 + |v/v0|^α) for an opening crack and its
-    inverse for a closing crack, with crack speed v = −dã/dt̃. Solved for the speed::
+    The effective work of adhesion is Δγ_eff = Δγ0 (1 + |v/ṽ0|^α) for an opening crack and
+    Δγ0 / (1 + |v/ṽ0|^α) for a closing one, with crack speed v = −dã/dt̃ (MODEL.md §3).
+    Solved for the speed, with G = Δγ_eff/Δγ0::
 
         dã/dt̃ = −ṽ0 (G − 1)^(1/α)     if G > 1   (crack opens, contact shrinks)
         dã/dt̃ = +ṽ0 (1/G − 1)^(1/α)   if G < 1   (crack closes, contact grows)
+        dã/dt̃ = 0                     if G = 1 (and for G = NaN)
+
+    Plain scalar arithmetic, so that the compiled kernel wraps this very function with
+    ``numba.njit`` (:data:`vibrosweep.kernel.gent_schultz_rate`) and the companion models
+    call it as it is: the law is written here once. ``1/α`` is passed, not α, because the
+    kernel stores it so.
 
     Parameters
     ----------
-    work_ratio : array_like  [-]   G = Δγ_eff/Δγ0 > 0
+    work_ratio : float  [-]   G = Δγ_eff/Δγ0 > 0 (G = 0 divides by zero)
+    v0 : float  [-]           ṽ0 = v0 / (a_r ω_n), the crack-speed scale
+    inv_alpha : float  [-]    1/α, with α in (0, 1] the Gent–Schultz exponent
+
+    References
+    ----------
+    A. N. Gent, J. Schultz, "Effect of wetting liquids on the strength of adhesion of
+    viscoelastic material", J. Adhesion 3 (1972) 281–294; MODEL.md §3.
+    """
+    if work_ratio > 1.0:
+        return -v0 * (work_ratio - 1.0) ** inv_alpha
+    if work_ratio < 1.0:
+        return v0 * (1.0 / work_ratio - 1.0) ** inv_alpha
+    return 0.0
+
+
+def gent_schultz_slope(work_ratio: float, v0: float, inv_alpha: float) -> float:
+    """Derivative of :func:`gent_schultz_rate` with respect to G, d(dã/dt̃)/dG [-].
+
+    ::
+
+        d(dã/dt̃)/dG = −(ṽ0/α) (G − 1)^(1/α − 1)             if G > 1
+        d(dã/dt̃)/dG = −(ṽ0/α) (1/G − 1)^(1/α − 1) / G²      if G < 1
+
+    Both branches are negative (a larger G opens the crack faster). At G = 1 the slope is
+    continuous only for α = 1, where it is −ṽ0 from both sides; for α < 1 it tends to 0 and
+    0 is returned (the Jacobian of the kernel's Rosenbrock step and its variational
+    equations, and of the companion high-frequency model, use it). Arguments as for
+    :func:`gent_schultz_rate`.
+    """
+    if work_ratio > 1.0:
+        return -v0 * inv_alpha * (work_ratio - 1.0) ** (inv_alpha - 1.0)
+    if work_ratio < 1.0:
+        return (-v0 * inv_alpha * (1.0 / work_ratio - 1.0) ** (inv_alpha - 1.0)
+                / (work_ratio * work_ratio))
+    return -v0 * inv_alpha if inv_alpha == 1.0 else 0.0
+
+
+def crack_growth_rate(work_ratio, v0, alpha):
+    """:func:`gent_schultz_rate` element by element, for arrays of G: dã/dt̃ [-].
+
+    Parameters
+    ----------
+    work_ratio : array_like  [-]   G = Δγ_eff/Δγ0 > 0 (G = 0 gives ±inf, not an error)
     v0 : float  [-]                ṽ0
-    alpha : float  [-]             α
+    alpha : float  [-]             α (not 1/α)
+
+    Returns
+    -------
+    ndarray of the shape of ``work_ratio``  [-]
     """
     g = np.asarray(work_ratio, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        opening = -v0 * np.maximum(g - 1.0, 0.0) ** (1.0 / alpha)
-        closing = v0 * np.maximum(1.0 / g - 1.0, 0.0) ** (1.0 / alpha)
-    return np.where(g > 1.0, opening, np.where(g < 1.0, closing, 0.0))
+    inv_alpha = 1.0 / alpha
+    # elements are NumPy scalars: G = 0 and overflow give inf (silenced) as NumPy would
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore"):
+        rates = [gent_schultz_rate(value, v0, inv_alpha) for value in g.reshape(-1)]
+    return np.array(rates, dtype=float).reshape(g.shape)
 
 
 def equilibrium_radius(force: float) -> float:
@@ -165,7 +220,7 @@ def full_model_rhs(t: float, y, params: DimensionlessParameters, vibration: Vibr
     fc = float(contact_force(a, delta))
     g = float(work_ratio_scalar(a, delta))
     acc = (fc - ZERO_INDENTATION_FORCE) / params.k - 2.0 * params.zeta * v - (x - xk)
-    return np.array([v, acc, float(crack_growth_rate(g, params.v0, params.alpha))])
+    return np.array([v, acc, gent_schultz_rate(g, params.v0, 1.0 / params.alpha)])
 
 
 def work_ratio_scalar(radius: float, indentation: float) -> float:

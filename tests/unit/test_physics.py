@@ -45,6 +45,53 @@ def test_gent_schultz_rate_inverts_the_power_law(v, v0, alpha):
     assert ph.crack_growth_rate(1.0, v0, alpha) == 0.0
 
 
+@pytest.mark.parametrize("g", [0.2, 0.7, 0.999, 1.0, 1.001, 1.6, 4.0])
+def test_gent_schultz_at_alpha_one_half_is_a_square_law(g):
+    # α = 1/2: dã/dt̃ = −ṽ0 (G − 1)² opening, +ṽ0 (1/G − 1)² closing, written out by hand
+    v0 = 0.3
+    rate = -v0 * (g - 1) ** 2 if g > 1 else v0 * (1 / g - 1) ** 2
+    slope = -2 * v0 * (g - 1) if g >= 1 else -2 * v0 * (1 / g - 1) / g ** 2
+    assert ph.gent_schultz_rate(g, v0, 2.0) == pytest.approx(rate, rel=1e-14, abs=1e-300)
+    assert ph.gent_schultz_slope(g, v0, 2.0) == pytest.approx(slope, rel=1e-14, abs=1e-300)
+
+
+@given(g=st.floats(1e-2, 1e2).filter(lambda g: abs(g - 1.0) > 1e-3),
+       v0=st.floats(1e-6, 1.0), alpha=st.floats(0.15, 1.0))
+def test_gent_schultz_slope_is_the_derivative_of_the_rate(g, v0, alpha):
+    h = 1e-6 * min(g, abs(g - 1.0))
+    central = (ph.gent_schultz_rate(g + h, v0, 1 / alpha)
+               - ph.gent_schultz_rate(g - h, v0, 1 / alpha)) / (2 * h)
+    assert ph.gent_schultz_slope(g, v0, 1 / alpha) == pytest.approx(central, rel=1e-5)
+
+
+def test_gent_schultz_slope_at_g_one_is_the_limit_of_both_sides():
+    # α = 1: −ṽ0 from both sides; α < 1: both sides tend to 0
+    assert ph.gent_schultz_slope(1.0, 0.25, 1.0) == -0.25
+    assert ph.gent_schultz_slope(1.0 + 1e-12, 0.25, 1.0) == pytest.approx(-0.25, rel=1e-12)
+    assert ph.gent_schultz_slope(1.0 - 1e-12, 0.25, 1.0) == pytest.approx(-0.25, rel=1e-10)
+    assert ph.gent_schultz_slope(1.0, 0.25, 1 / 0.531) == 0.0
+
+
+def test_crack_growth_rate_is_the_scalar_law_element_by_element():
+    g = np.array([[0.0, 0.5, 1.0], [1.5, 3.0, math.nan]])
+    rate = ph.crack_growth_rate(g, 9.168e-4, 0.531)
+    assert rate.shape == g.shape
+    assert rate[0, 0] == math.inf and rate[0, 2] == 0.0 and rate[1, 2] == 0.0
+    for value, expect in zip(g.reshape(-1)[1:5], rate.reshape(-1)[1:5]):
+        assert ph.gent_schultz_rate(float(value), 9.168e-4, 1 / 0.531) == expect
+
+
+def test_the_compiled_gent_schultz_law_is_the_plain_one_bit_for_bit():
+    from vibrosweep import kernel
+    rng = np.random.default_rng(5)
+    for g in np.concatenate([rng.uniform(1e-3, 10.0, 200), [1.0]]):
+        for inv_alpha in (1 / 0.531, 1.0, 1 / 0.15):
+            assert kernel.gent_schultz_rate(g, 9.168e-4, inv_alpha) == \
+                ph.gent_schultz_rate(float(g), 9.168e-4, inv_alpha)
+            assert kernel.gent_schultz_slope(g, 9.168e-4, inv_alpha) == \
+                ph.gent_schultz_slope(float(g), 9.168e-4, inv_alpha)
+
+
 @pytest.mark.parametrize("force", [-50.0, -6.547, 0.0, 1.0, 1.4999])
 def test_equilibrium_radius_is_the_larger_root(force):
     a = ph.equilibrium_radius(force)

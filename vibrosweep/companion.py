@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
@@ -53,6 +54,49 @@ HIGH_FREQUENCY_METHODS = ("LSODA", "Radau")
 
 
 # ============================================================================ 1. high frequency
+@dataclass(frozen=True)
+class HighFrequencyResult:
+    """Outcome of one run of the high-frequency model (:func:`solve_high_frequency`); all
+    values dimensionless, named as in :class:`vibrosweep.solvers.PointResult`.
+
+    Attributes
+    ----------
+    status : Status                 DETACHED, DETACHED_AT_ONSET (ã reached 1e-3 before t̃_u),
+                                    TIME_LIMIT, WALL_TIME_LIMIT or SOLVER_FAILURE
+    message : str                   what happened, one line
+    pull_off : float  [-]           max of the one-period moving average F̄_c (NaN unless
+                                    DETACHED)
+    t_pull_off : float  [-]         t̃ at the end of the window of that maximum
+    abar_at_pull_off : float  [-]   ā over that window
+    peak_mean_force : float  [-]    max of F̄_c whatever the status
+    abar_before_unload, fbar_before_unload : float  [-]
+                                    ā and F̄_c over the last period before t̃_u
+    t_detach : float  [-]           t̃ when ã reached 1e-3 (NaN if it did not)
+    t_final : float  [-]            t̃ where the run ended
+    method : str                    "LSODA" or "Radau", the method that produced the result
+    n_rhs, n_jac, n_steps : int     work, summed over the attempts
+    wall_time : float  [s]          of the whole call
+    dense : scipy.integrate.OdeSolution or None   y(t̃) = (ã, ∫F̃_c dt̃, ∫ã dt̃)
+    """
+
+    status: Status
+    message: str
+    pull_off: float = math.nan
+    t_pull_off: float = math.nan
+    abar_at_pull_off: float = math.nan
+    peak_mean_force: float = math.nan
+    abar_before_unload: float = math.nan
+    fbar_before_unload: float = math.nan
+    t_detach: float = math.nan
+    t_final: float = math.nan
+    method: str = ""
+    n_rhs: int = 0
+    n_jac: int = 0
+    n_steps: int = 0
+    wall_time: float = 0.0
+    dense: OdeSolution | None = field(default=None, compare=False, repr=False)
+
+
 def unloading_indentation(t, delta0: float, params: DimensionlessParameters,
                           protocol: Protocol):
     """Mean indentation of the high-frequency model, δ̄(t̃) = δ̃0 + r̃ (t̃ − t̃_u)⁺ [-].
@@ -154,6 +198,50 @@ def _augmented_system(params, vibration, protocol, delta0, mean_indentation):
     return rhs, jac
 
 
+@dataclass(frozen=True)
+class _Segment:
+    """What :func:`_integrate` returns for one protocol segment: the step ends ``ts`` [-] and
+    the dense output of each step, where and how it ended, and the work done."""
+
+    ts: list
+    interpolants: list
+    t_final: float
+    y_final: np.ndarray
+    detached: bool
+    ok: bool
+    message: str
+    n_rhs: int
+    n_jac: int
+    n_steps: int
+
+
+@dataclass(frozen=True)
+class _Run:
+    """What :func:`_run_high_frequency` returns: the dense output over all segments (None
+    without a step), whether it detached, and the work done."""
+
+    dense: OdeSolution | None
+    ok: bool
+    message: str
+    detached: bool
+    t_start: float
+    t_final: float
+    n_rhs: int
+    n_jac: int
+    n_steps: int
+
+
+@dataclass(frozen=True)
+class _PeriodAverages:
+    """What :func:`_period_averages` returns [-]."""
+
+    peak_mean_force: float
+    t_pull_off: float
+    abar_at_pull_off: float
+    abar_before_unload: float
+    fbar_before_unload: float
+
+
 class _LeftDomain(Exception):
     """LSODA asked for the right-hand side outside the physical domain (see
     :func:`high_frequency_rhs`): it would accept the NaN, so the attempt is abandoned."""
@@ -177,7 +265,7 @@ def _integrate(rhs, jac, t0, t1, y0, method, rtol, atol, vanish_time, deadline=m
     Past ``deadline`` (a ``time.perf_counter()`` value) the segment stops with ok False and
     the message :data:`WALL_LIMIT_MESSAGE`.
 
-    Returns (ts, interpolants, t_final, y_final, detached, ok, message, n_rhs, n_jac, n_steps).
+    Returns a :class:`_Segment`.
     """
     if method == "LSODA":
         def fun(t, y):
@@ -224,8 +312,9 @@ def _integrate(rhs, jac, t0, t1, y0, method, rtol, atol, vanish_time, deadline=m
                 break
     except _LeftDomain as exc:
         ok, message = False, str(exc)
-    return (ts, interpolants, t_final, y_final, detached, ok, message, int(solver.nfev),
-            int(solver.njev), len(interpolants))
+    return _Segment(ts=ts, interpolants=interpolants, t_final=t_final, y_final=y_final,
+                    detached=detached, ok=ok, message=message, n_rhs=int(solver.nfev),
+                    n_jac=int(solver.njev), n_steps=len(interpolants))
 
 
 def _run_high_frequency(params, protocol, vibration, rtol, atol, method, mean_indentation,
@@ -244,17 +333,19 @@ def _run_high_frequency(params, protocol, vibration, rtol, atol, method, mean_in
     detached = False
     ok, message = True, ""
     for t0, t1 in zip(bounds[:-1], bounds[1:]):
-        (seg_ts, seg_interpolants, t_seg, y, detached, ok, message, nf, nj,
-         ns) = _integrate(rhs, jac, t0, t1, y, method, rtol, atol, vanish_time, deadline)
-        n_rhs, n_jac, n_steps = n_rhs + nf, n_jac + nj, n_steps + ns
-        if seg_interpolants:
-            ts.append(np.asarray(seg_ts if not ts else seg_ts[1:]))
-            interpolants.extend(seg_interpolants)
+        segment = _integrate(rhs, jac, t0, t1, y, method, rtol, atol, vanish_time, deadline)
+        y, detached, ok, message = (segment.y_final, segment.detached, segment.ok,
+                                    segment.message)
+        n_rhs, n_jac, n_steps = (n_rhs + segment.n_rhs, n_jac + segment.n_jac,
+                                 n_steps + segment.n_steps)
+        if segment.interpolants:
+            ts.append(np.asarray(segment.ts if not ts else segment.ts[1:]))
+            interpolants.extend(segment.interpolants)
         if not ok or detached:
             break
     dense = OdeSolution(np.concatenate(ts), interpolants) if interpolants else None
     t_final = float(dense.t_max) if dense is not None else t_start
-    return dict(dense=dense, ok=ok, message=message, detached=detached, t_start=t_start,
+    return _Run(dense=dense, ok=ok, message=message, detached=detached, t_start=t_start,
                 t_final=t_final, n_rhs=n_rhs, n_jac=n_jac, n_steps=n_steps)
 
 
@@ -263,7 +354,7 @@ def solve_high_frequency(params: DimensionlessParameters, protocol: Protocol,
                          method: str = "LSODA",
                          mean_indentation: Callable[[float], float] | None = None,
                          points_per_period: int = 64, t_end: float | None = None,
-                         max_wall_seconds: float = math.inf) -> dict:
+                         max_wall_seconds: float = math.inf) -> HighFrequencyResult:
     """Run the high-frequency model (MODEL.md §4.1) through the protocol to detachment.
 
     The oscillator is ignored and the indentation imposed,
@@ -319,22 +410,9 @@ def solve_high_frequency(params: DimensionlessParameters, protocol: Protocol,
 
     Returns
     -------
-    dict with
-        status : Status     DETACHED, DETACHED_AT_ONSET (ã reached 1e-3 before t̃_u),
-                            TIME_LIMIT, WALL_TIME_LIMIT or SOLVER_FAILURE
-        message : str
-        pull_off : float  [-]           max of F̄_c (NaN unless DETACHED)
-        t_pull_off : float  [-]         end of the window of that maximum
-        abar_at_pull_off : float  [-]   ā over that window
-        peak_mean_force : float  [-]    max of F̄_c whatever the status
-        abar_before_unload, fbar_before_unload : float  [-]
-                                        ā and F̄_c over the last period before t̃_u
-        t_detach : float  [-]           when ã reached 1e-3 (NaN if it did not)
-        t_final : float  [-]
-        method : str                    the method that produced the result
-        n_rhs, n_jac, n_steps : int     work, summed over the attempts
-        wall_time : float  [s]
-        dense : scipy.integrate.OdeSolution or None   y(t̃) = (ã, ∫F̃_c, ∫ã)
+    HighFrequencyResult
+        status, message, the pull-off and the averages around it, t̃_detach, the work done
+        and the dense output (see :class:`HighFrequencyResult`).
 
     References
     ----------
@@ -352,55 +430,54 @@ def solve_high_frequency(params: DimensionlessParameters, protocol: Protocol,
     deadline = start + max_wall_seconds
     state = initial_state(params)
     a0, delta0 = state.radius, state.indentation
-    work = dict(n_rhs=0, n_jac=0, n_steps=0)
     run = _run_high_frequency(params, protocol, vibration, rtol, atol, method, mean_indentation,
                               t_end, a0, delta0, deadline)
     messages = []
     used = method
-    for key in work:
-        work[key] += run[key]
-    if not run["ok"] and method == "LSODA" and run["message"] != WALL_LIMIT_MESSAGE:
-        messages.append(f"LSODA: {run['message']}; solved again with Radau")
+    n_rhs, n_jac, n_steps = run.n_rhs, run.n_jac, run.n_steps
+    if not run.ok and method == "LSODA" and run.message != WALL_LIMIT_MESSAGE:
+        messages.append(f"LSODA: {run.message}; solved again with Radau")
         used = "Radau"
         run = _run_high_frequency(params, protocol, vibration, rtol, atol, "Radau",
                                   mean_indentation, t_end, a0, delta0, deadline)
-        for key in work:
-            work[key] += run[key]
-    out = dict(status=Status.SOLVER_FAILURE, message="", pull_off=math.nan,
-               t_pull_off=math.nan, abar_at_pull_off=math.nan, peak_mean_force=math.nan,
-               abar_before_unload=math.nan, fbar_before_unload=math.nan, t_detach=math.nan,
-               t_final=run["t_final"], method=used, dense=run["dense"], **work)
-    if run["message"] == WALL_LIMIT_MESSAGE:
-        out["status"] = Status.WALL_TIME_LIMIT
-    if not run["ok"] or run["dense"] is None:
-        messages.append(f"{used}: {run['message'] or 'no solution'}")
-        out["message"] = "; ".join(messages)
-        out["wall_time"] = _time.perf_counter() - start
-        return out
-    averages = _period_averages(run["dense"], run["t_start"], run["t_final"], params, vibration,
+        n_rhs, n_jac, n_steps = n_rhs + run.n_rhs, n_jac + run.n_jac, n_steps + run.n_steps
+    common = dict(t_final=run.t_final, method=used, dense=run.dense, n_rhs=n_rhs, n_jac=n_jac,
+                  n_steps=n_steps)
+    if not run.ok or run.dense is None:
+        messages.append(f"{used}: {run.message or 'no solution'}")
+        status = (Status.WALL_TIME_LIMIT if run.message == WALL_LIMIT_MESSAGE
+                  else Status.SOLVER_FAILURE)
+        return HighFrequencyResult(status=status, message="; ".join(messages),
+                                   wall_time=_time.perf_counter() - start, **common)
+    averages = _period_averages(run.dense, run.t_start, run.t_final, params, vibration,
                                 protocol, delta0, mean_indentation, points_per_period)
-    out.update(averages)
-    if run["detached"]:
-        out["t_detach"] = run["t_final"]
-        if run["t_final"] <= protocol.unloading_start and vibration.amplitude > 0:
-            out["status"] = Status.DETACHED_AT_ONSET
-            messages.append(f"contact lost at t = {run['t_final']:.6g}, before unloading")
+    pull_off, t_detach = math.nan, math.nan
+    t_pull_off, abar_at_pull_off = averages.t_pull_off, averages.abar_at_pull_off
+    if run.detached:
+        t_detach = run.t_final
+        if run.t_final <= protocol.unloading_start and vibration.amplitude > 0:
+            status = Status.DETACHED_AT_ONSET
+            messages.append(f"contact lost at t = {run.t_final:.6g}, before unloading")
         else:
-            out["status"] = Status.DETACHED
-            out["pull_off"] = out["peak_mean_force"]
-            if math.isnan(out["pull_off"]):
-                messages.append(f"detached at t = {run['t_final']:.6g}, within the first "
+            status = Status.DETACHED
+            pull_off = averages.peak_mean_force
+            if math.isnan(pull_off):
+                messages.append(f"detached at t = {run.t_final:.6g}, within the first "
                                 "vibration period: no complete period average, no pull-off")
             else:
-                messages.append(f"detached at t = {run['t_final']:.6g}; pull-off "
-                                f"{out['pull_off']:.7g} at t = {out['t_pull_off']:.6g}")
+                messages.append(f"detached at t = {run.t_final:.6g}; pull-off "
+                                f"{pull_off:.7g} at t = {t_pull_off:.6g}")
     else:
-        out["status"] = Status.TIME_LIMIT
-        out["t_pull_off"] = out["abar_at_pull_off"] = math.nan
+        status = Status.TIME_LIMIT
+        t_pull_off = abar_at_pull_off = math.nan
         messages.append(f"still in contact at t_end = {t_end:.6g}")
-    out["message"] = "; ".join(messages)
-    out["wall_time"] = _time.perf_counter() - start
-    return out
+    return HighFrequencyResult(status=status, message="; ".join(messages), pull_off=pull_off,
+                               t_pull_off=t_pull_off, abar_at_pull_off=abar_at_pull_off,
+                               peak_mean_force=averages.peak_mean_force,
+                               abar_before_unload=averages.abar_before_unload,
+                               fbar_before_unload=averages.fbar_before_unload,
+                               t_detach=t_detach, wall_time=_time.perf_counter() - start,
+                               **common)
 
 
 def _period_averages(dense, t_start, t_final, params, vibration, protocol, delta0,
@@ -415,9 +492,9 @@ def _period_averages(dense, t_start, t_final, params, vibration, protocol, delta
         grid = t_start + h * np.arange(m + 1)
         y = dense(grid)
         if m < n:  # not one full period before detachment
-            return dict(peak_mean_force=math.nan, t_pull_off=math.nan,
-                        abar_at_pull_off=math.nan, abar_before_unload=math.nan,
-                        fbar_before_unload=math.nan)
+            return _PeriodAverages(peak_mean_force=math.nan, t_pull_off=math.nan,
+                                   abar_at_pull_off=math.nan, abar_before_unload=math.nan,
+                                   fbar_before_unload=math.nan)
         mean_f = (y[1, n:] - y[1, :-n]) / period
         ends = grid[n:]
 
@@ -459,7 +536,7 @@ def _period_averages(dense, t_start, t_final, params, vibration, protocol, delta
         out["fbar_before_unload"] = -a ** 3 + 1.5 * a * (a * a - d)
     else:
         out["abar_before_unload"] = out["fbar_before_unload"] = math.nan
-    return out
+    return _PeriodAverages(**out)
 
 
 def period_moving_average(time, values, period: float, t_eval):
@@ -737,7 +814,8 @@ def preload_radius(preload: float) -> float:
 
 
 __all__ = [
-    "DETACHED_RADIUS", "VANISH_FRACTION", "HIGH_FREQUENCY_METHODS", "unloading_indentation",
+    "DETACHED_RADIUS", "VANISH_FRACTION", "HIGH_FREQUENCY_METHODS", "HighFrequencyResult",
+    "unloading_indentation",
     "high_frequency_indentation", "high_frequency_rhs", "solve_high_frequency",
     "period_moving_average", "mean_indentation_from_history",
     "contact_stiffness_flat_punch", "contact_stiffness", "resonance_frequency",

@@ -157,19 +157,19 @@ def _evaluate_high_frequency(params, protocol, vibration, solver, history, scale
     companion = _companion()
     out = companion.solve_high_frequency(params, protocol, vibration, rtol=solver.rtol,
                                          max_wall_seconds=solver.max_wall_seconds)
-    values = {name: out[name] for name in ("pull_off", "abar_before_unload",
-                                           "fbar_before_unload", "abar_at_pull_off",
-                                           "t_pull_off", "t_detach", "wall_time", "n_steps",
-                                           "n_rhs")}
-    values["enhancement"] = out["pull_off"] / JKR_PULL_OFF
-    values["status"] = int(out["status"])
+    values = {name: getattr(out, name) for name in ("pull_off", "abar_before_unload",
+                                                    "fbar_before_unload", "abar_at_pull_off",
+                                                    "t_pull_off", "t_detach", "wall_time",
+                                                    "n_steps", "n_rhs")}
+    values["enhancement"] = out.pull_off / JKR_PULL_OFF
+    values["status"] = int(out.status)
     values["shared"] = 0
     if scales is not None:
-        values["pull_off_N"] = out["pull_off"] * scales.force
-        values["abar_before_unload_mm"] = out["abar_before_unload"] * scales.radius * 1e3
-        values["t_detach_s"] = (out["t_detach"] - protocol.vibration_on) * scales.time
-    return PointOutcome(values, Status(out["status"]), out["message"],
-                        f"high_frequency({out['method']})")
+        values["pull_off_N"] = out.pull_off * scales.force
+        values["abar_before_unload_mm"] = out.abar_before_unload * scales.radius * 1e3
+        values["t_detach_s"] = (out.t_detach - protocol.vibration_on) * scales.time
+    return PointOutcome(values, Status(out.status), out.message,
+                        f"high_frequency({out.method})")
 
 
 # ------------------------------------------------------------------------------ Shui et al.

@@ -110,8 +110,8 @@ def test_the_high_frequency_group_is_the_companion_solver(tmp_path):
     assert ds.attrs["model_kind"] == "high_frequency"
     direct = companion.solve_high_frequency(PARAMS, Protocol(5.0, 20.0), Vibration(2.0, 60.0),
                                             rtol=1e-7)
-    assert int(ds.status[0, 0]) == int(direct["status"]) == int(Status.DETACHED)
-    assert float(ds.pull_off[0, 0]) == pytest.approx(direct["pull_off"], rel=1e-12)
+    assert int(ds.status[0, 0]) == int(direct.status) == int(Status.DETACHED)
+    assert float(ds.pull_off[0, 0]) == pytest.approx(direct.pull_off, rel=1e-12)
 
 
 def test_the_preload_study_runs_as_its_own_kind(tmp_path):

@@ -174,9 +174,9 @@ def test_high_frequency_without_vibration_tends_to_the_jkr_pull_off():
         params = DimensionlessParameters(k=0.0774, zeta=0.0317, v0=100.0, alpha=0.531,
                                          preload=-6.547, rate=rate)
         res = cm.solve_high_frequency(params, Protocol(0.0, 1.0), Vibration(0.0, 1.0))
-        assert res["status"] == Status.DETACHED, res["message"]
-        assert res["abar_at_pull_off"] == pytest.approx(ph.JKR_PULL_OFF_RADIUS, rel=5e-3)
-        excess.append(res["pull_off"] - 1.5)
+        assert res.status == Status.DETACHED, res.message
+        assert res.abar_at_pull_off == pytest.approx(ph.JKR_PULL_OFF_RADIUS, rel=5e-3)
+        excess.append(res.pull_off - 1.5)
     print("pull-off - 3/2 at rates 1e-1, 1e-2, 1e-3:", excess)
     assert 0 < excess[-1] < 3e-3
     slopes = np.diff(np.log10(excess)) / -1.0
@@ -188,29 +188,29 @@ def test_high_frequency_lsoda_agrees_with_radau():
     protocol = Protocol(0.0, 0.5)
     lsoda = cm.solve_high_frequency(params, protocol, Vibration(2.0, 10.0))
     radau = cm.solve_high_frequency(params, protocol, Vibration(2.0, 10.0), method="Radau")
-    assert lsoda["status"] == radau["status"] == Status.DETACHED
-    assert (lsoda["method"], radau["method"]) == ("LSODA", "Radau")
-    assert lsoda["pull_off"] == pytest.approx(radau["pull_off"], rel=1e-6)
-    assert lsoda["t_detach"] == pytest.approx(radau["t_detach"], rel=1e-6)
+    assert lsoda.status == radau.status == Status.DETACHED
+    assert (lsoda.method, radau.method) == ("LSODA", "Radau")
+    assert lsoda.pull_off == pytest.approx(radau.pull_off, rel=1e-6)
+    assert lsoda.t_detach == pytest.approx(radau.t_detach, rel=1e-6)
     # the moving average on the grid agrees with the dense quadrature of F_c
-    dense, period = lsoda["dense"], 2 * math.pi / 10.0
-    t = lsoda["t_pull_off"]
+    dense, period = lsoda.dense, 2 * math.pi / 10.0
+    t = lsoda.t_pull_off
     s = np.linspace(t - period, t, 20001)
     a = dense(s)[0]
     d = np.array([cm.high_frequency_indentation(x, params, Vibration(2.0, 10.0), protocol,
                                                 ph.initial_state(params).indentation)
                   for x in s])
     fc = ph.contact_force(a, d)
-    assert np.trapezoid(fc, s) / period == pytest.approx(lsoda["pull_off"], rel=1e-6)
+    assert np.trapezoid(fc, s) / period == pytest.approx(lsoda.pull_off, rel=1e-6)
 
 
 def test_high_frequency_statuses_onset_time_limit_and_fallback():
     onset = cm.solve_high_frequency(STUDY, PROTOCOL, Vibration(100.0, 30.0))
-    assert onset["status"] == Status.DETACHED_AT_ONSET
-    assert math.isnan(onset["pull_off"]) and onset["t_detach"] < PROTOCOL.unloading_start
+    assert onset.status == Status.DETACHED_AT_ONSET
+    assert math.isnan(onset.pull_off) and onset.t_detach < PROTOCOL.unloading_start
     limit = cm.solve_high_frequency(STUDY, Protocol(0.0, 2.0, t_end=3.0), Vibration(2.0, 30.0))
-    assert limit["status"] == Status.TIME_LIMIT and math.isnan(limit["pull_off"])
-    assert "still in contact" in limit["message"]
+    assert limit.status == Status.TIME_LIMIT and math.isnan(limit.pull_off)
+    assert "still in contact" in limit.message
     with pytest.raises(ValueError, match="points_per_period"):
         cm.solve_high_frequency(STUDY, PROTOCOL, Vibration(2.0, 30.0), points_per_period=10)
     with pytest.raises(ValueError, match="method"):
@@ -238,11 +238,11 @@ def test_a_state_outside_the_domain_is_rejected_by_radau_and_abandons_lsoda(monk
     clean = cm.solve_high_frequency(fast, protocol, vib)
     monkeypatch.setattr(cm, "_augmented_system", one_nan)
     res = cm.solve_high_frequency(fast, protocol, vib)
-    assert res["method"] == "Radau"
-    assert "LSODA evaluated the state outside the physical domain" in res["message"]
-    assert "solved again with Radau" in res["message"]
-    assert res["status"] == Status.DETACHED
-    assert res["pull_off"] == pytest.approx(clean["pull_off"], rel=1e-6)
+    assert res.method == "Radau"
+    assert "LSODA evaluated the state outside the physical domain" in res.message
+    assert "solved again with Radau" in res.message
+    assert res.status == Status.DETACHED
+    assert res.pull_off == pytest.approx(clean.pull_off, rel=1e-6)
 
 
 def test_period_moving_average_of_a_known_signal():
@@ -288,16 +288,33 @@ def test_high_frequency_model_converges_to_the_full_model():
             STUDY, PROTOCOL, vib, rtol=1e-6,
             mean_indentation=cm.mean_indentation_from_history(h["time"], h["position"], vib,
                                                               PROTOCOL, d0))
-        assert driven["status"] == Status.DETACHED
-        rel.append(abs(driven["pull_off"] - full_fc) / full_fc)
+        assert driven.status == Status.DETACHED
+        rel.append(abs(driven.pull_off - full_fc) / full_fc)
         lit = cm.solve_high_frequency(STUDY, PROTOCOL, vib, rtol=1e-6)
-        literal.append(lit["pull_off"])
+        literal.append(lit.pull_off)
         print(f"f={f:g}: full <F_k> {full.pull_off:.6f}, full <F_c> {full_fc:.6f}, "
-              f"driven high-frequency {driven['pull_off']:.6f} (rel {rel[-1]:.2e}), "
-              f"literal high-frequency {lit['pull_off']:.6f}")
+              f"driven high-frequency {driven.pull_off:.6f} (rel {rel[-1]:.2e}), "
+              f"literal high-frequency {lit.pull_off:.6f}")
     assert rel[0] > rel[1] > rel[2]
     assert rel[0] / rel[1] > 3 and rel[1] / rel[2] > 3
     assert rel[2] < 3e-3
     # the literal model: converged in f̃, but displacement-controlled, not this rig's limit
     assert abs(literal[2] / literal[1] - 1) < 1e-3
     assert literal[2] > 2 * full.pull_off
+
+
+def test_a_high_frequency_result_is_a_frozen_dataclass_with_the_point_result_names():
+    import dataclasses
+
+    from vibrosweep.solvers import PointResult
+    res = cm.solve_high_frequency(STUDY, Protocol(0.0, 1.0), Vibration(0.0, 1.0))
+    assert isinstance(res, cm.HighFrequencyResult) and dataclasses.is_dataclass(res)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.pull_off = 0.0
+    shared = {f.name for f in dataclasses.fields(PointResult)} & {
+        f.name for f in dataclasses.fields(res)}
+    assert {"status", "message", "pull_off", "t_pull_off", "abar_at_pull_off", "t_detach",
+            "abar_before_unload", "fbar_before_unload", "n_rhs", "n_steps"} <= shared
+    assert res.status == Status.DETACHED and res.pull_off == res.peak_mean_force
+    # detached: ã reached 1e-3, or would vanish within VANISH_FRACTION once below 0.05
+    assert res.dense is not None and res.dense(res.t_detach)[0] < 0.05

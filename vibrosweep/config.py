@@ -2,7 +2,8 @@
 
 Pure loading and validation, no printing. Every problem raises :class:`ConfigError` with one
 line ``<file>: <section.key> = <value>: <what is allowed>``. One schema serves ``.toml``
-(:mod:`tomllib`) and ``.yaml``/``.yml`` (``yaml.safe_load``)::
+(:mod:`tomllib`) and ``.yaml``/``.yml`` (a safe loader that refuses duplicate keys), both read
+by :func:`vibrosweep.documents.read_document`::
 
     [parameters]                  # required
     units = "dimensionless"       # required: "dimensionless" | "physical"
@@ -45,11 +46,11 @@ import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from decimal import Decimal
-from pathlib import Path
 
 import numpy as np
-import yaml
 
+from .documents import SUFFIXES  # noqa: F401  (the config file types, kept importable here)
+from .documents import DocumentError, read_document
 from .solvers.result import HistoryOptions as OutputOptions
 from .solvers.result import SolverOptions
 from .models import ModelOptions, StudyOptions
@@ -60,7 +61,6 @@ from .parameters import (JKR_PULL_OFF, MAX_AMPLITUDE, MAX_FREQUENCY, MIN_FREQUEN
 
 UNITS = ("dimensionless", "physical")  #: parameters.units choices
 SPACINGS = ("linear", "log")           #: grid axis table spacing choices
-SUFFIXES = (".toml", ".yaml", ".yml")  #: config file types
 MAX_GRID_POINTS = 1_000_000            #: largest len(amplitudes) * len(frequencies)
 
 _SECTIONS = ("parameters", "protocol", "grid", "model", "study", "solver", "output",
@@ -127,30 +127,6 @@ class RunConfig:
     amplitudes_physical: tuple[float, ...] | None = None
     frequencies_physical: tuple[float, ...] | None = None
     resolved: dict = field(default_factory=dict, compare=False)
-
-
-class _UniqueKeySafeLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
-    """``yaml.safe_load`` that refuses a key given twice in one mapping (PyYAML keeps the
-    last silently; TOML refuses it too)."""
-
-
-def _construct_unique_mapping(loader, node, deep=False):
-    seen = {}
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        try:
-            if key in seen:
-                raise yaml.constructor.ConstructorError(
-                    "while reading a mapping", node.start_mark,
-                    f"duplicate key {key!r} (first at line {seen[key] + 1})", key_node.start_mark)
-        except TypeError:  # an unhashable key: let the constructor report it
-            break
-        seen[key] = key_node.start_mark.line
-    return loader.construct_mapping(node, deep=deep)
-
-
-_UniqueKeySafeLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
-                                     _construct_unique_mapping)
 
 
 #: Bounded repr for messages: an alias bomb must not be expanded to print it.
@@ -510,47 +486,21 @@ def config_from_dict(data: dict, source: str = "<dict>", overrides: Sequence[str
                      resolved=resolved, **physical)
 
 
-def _read(path: Path, source: str):
-    """Parse a TOML or YAML file into Python data; ConfigError for every failure."""
-    suffix = path.suffix.lower()
-    if suffix not in SUFFIXES:
-        raise ConfigError(f"{source}: unsupported file type {suffix or '(no suffix)'!r}: "
-                          f"use {', '.join(SUFFIXES)}")
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except OSError as exc:
-        raise ConfigError(f"{source}: cannot read the file: {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{source}: not UTF-8 text (bad byte at offset {exc.start}): "
-                          "save the file as UTF-8") from None
-    if not text.strip():
-        raise ConfigError(f"{source}: the file is empty: expected sections "
-                          f"{', '.join(_REQUIRED_SECTIONS)}")
-    try:
-        if suffix == ".toml":
-            return tomllib.loads(text)
-        return yaml.load(text, Loader=_UniqueKeySafeLoader)  # a SafeLoader: no object tags
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: TOML syntax error: {exc}") from None
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError(f"{source}: YAML error{where}: "
-                          f"{exc.problem or exc.context or exc}") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: YAML error: {exc}") from None
-    except RecursionError:
-        raise ConfigError(f"{source}: the file is nested too deeply") from None
-
-
 def load_config(path, overrides: Sequence[str] = ()) -> RunConfig:
     """Load, override and validate a ``.toml``/``.yaml``/``.yml`` run config.
 
     ``overrides`` are ``section.key=value`` strings (the CLI's ``--set``). Raises only
-    ConfigError, with a one-line message naming the file, the key, the value and the fix.
+    ConfigError, with a one-line message naming the file, the key, the value and the fix;
+    a file that cannot be parsed gives the message of
+    :class:`vibrosweep.documents.DocumentError` (suffix, encoding, syntax, duplicate YAML key).
     """
     source = str(path)
-    return config_from_dict(_read(Path(path), source), source, overrides)
+    try:
+        data = read_document(path, source,
+                             expected=f"sections {', '.join(_REQUIRED_SECTIONS)}")
+    except DocumentError as exc:  # the reader's one line, as the type load_config documents
+        raise ConfigError(str(exc)) from None
+    return config_from_dict(data, source, overrides)
 
 
 def resolved_json(cfg: RunConfig) -> str:

@@ -242,6 +242,20 @@ def test_exit_code_2_for_bad_campaigns_and_data(tmp_path):
     assert res.exit_code == 2 and "use --overwrite" in res.stderr
 
 
+def test_exit_code_2_for_a_yaml_campaign_with_a_key_given_twice(tmp_path):
+    """The campaign is read as run configs are: a duplicate YAML key is one line, exit 2
+    (yaml.safe_load kept the last value silently)."""
+    campaign = tmp_path / "campaign.yaml"
+    campaign.write_text("campaign:\n  name: sphere B\n  radius_mm: 51.5\n"
+                        "  radius_mm: 25.0\ntests:\n  - {id: a, file: a.csv, "
+                        "rate_um_per_s: 1.0}\n")
+    res = invoke(fit, campaign)
+    assert res.exit_code == 2
+    assert res.stderr == (f"Error: {campaign}: YAML error at line 4, column 3: duplicate key "
+                          "'radius_mm' (first at line 3)\n")
+    assert res.stdout == ""
+
+
 def test_write_params_from_a_template_and_an_effective_modulus(tmp_path):
     params = tmp_path / "p.toml"
     res = invoke(fit, SHIPPED, "--bootstrap", "0", "-q", "--write-params", params,

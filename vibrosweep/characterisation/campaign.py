@@ -41,19 +41,18 @@ import csv
 import difflib
 import math
 import re
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from ..config import ConfigError
+from ..documents import SUFFIXES  # noqa: F401  (the campaign file types, kept importable here)
+from ..documents import DocumentError, read_document
 from ..parameters import PRESETS, REFERENCE_RIG, REFERENCE_RIG_RELAXED_MODULUS
 
-SUFFIXES = (".toml", ".yaml", ".yml")       #: campaign file types
 DATA_SUFFIXES = (".csv", ".h5", ".hdf5")    #: data file types
 FORCE_SIGNS = ("compressive_positive", "adhesive_positive")
 COLUMN_ROLES = ("time", "radius", "force", "displacement", "test_id")
@@ -338,35 +337,6 @@ class Campaign:
     synth: SynthSettings | None = None
 
 
-def _read_document(path: Path, source: str):
-    suffix = path.suffix.lower()
-    if suffix not in SUFFIXES:
-        raise CampaignError(f"{source}: unsupported file type {suffix or '(no suffix)'!r}: "
-                            f"use {', '.join(SUFFIXES)}")
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except OSError as exc:
-        raise CampaignError(f"{source}: cannot read the file: {exc.strerror or exc}") from None
-    except UnicodeDecodeError as exc:
-        raise CampaignError(f"{source}: not UTF-8 text (bad byte at offset {exc.start})") from None
-    if not text.strip():
-        raise CampaignError(f"{source}: the file is empty: expected sections [campaign] and "
-                            "[[tests]]")
-    try:
-        if suffix == ".toml":
-            return tomllib.loads(text)
-        return yaml.safe_load(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise CampaignError(f"{source}: TOML syntax error: {exc}") from None
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise CampaignError(f"{source}: YAML error{where}: "
-                            f"{exc.problem or exc.context or exc}") from None
-    except yaml.YAMLError as exc:
-        raise CampaignError(f"{source}: YAML error: {exc}") from None
-
-
 def _layout(r: _Reader, where: str, table: dict, base: DataLayout | None) -> DataLayout:
     columns = dict(base.columns) if base else dict(DEFAULT_COLUMNS)
     units = dict(base.units) if base else dict(DEFAULT_UNITS)
@@ -534,10 +504,15 @@ def campaign_from_dict(data, source: str = "<dict>", base_dir: Path | None = Non
 
 def load_campaign(path) -> Campaign:
     """Load and validate a ``.toml``/``.yaml``/``.yml`` campaign file (data files are read
-    later, by :func:`read_test`). Raises only :class:`CampaignError`."""
+    later, by :func:`read_test`) with :func:`vibrosweep.documents.read_document`, the reader
+    of run configs: a YAML key given twice is refused. Raises only :class:`CampaignError`."""
     path = Path(path)
     source = str(path)
-    return campaign_from_dict(_read_document(path, source), source, path.parent)
+    try:
+        data = read_document(path, source, expected="sections [campaign] and [[tests]]")
+    except DocumentError as exc:  # the reader's one line, as the type load_campaign documents
+        raise CampaignError(str(exc)) from None
+    return campaign_from_dict(data, source, path.parent)
 
 
 # ---------------------------------------------------------------------------- the data

@@ -6,8 +6,9 @@ Three parts:
 * property-based draws (hypothesis) over k̃ 0.01–1, ζ 0–0.3 (0 included), α 0.15–0.95,
   ṽ0 1e-6–1, f̃ 0.1–300, X̃_b from 0 to past detachment at onset, r̃ −1e-4 to −3, preload −50
   to just below the JKR pull-off, for each of the methods auto / envelope / dopri5, checked by
-  the contract of ``scripts/stress.py`` (:func:`violations`, imported from the script so that
-  the suite and the script check the same thing); a larger version is marked ``slow``;
+  the contract of a sweep point (:func:`vibrosweep.stress_contract.violations`, which
+  ``scripts/stress.py`` uses too, so that the suite and the script check the same thing); a
+  larger version is marked ``slow``;
 * the hazards of MODEL.md §3 as named regression cases, each solved by every method;
 * bitwise independence of the results from the number of workers and the chunking, through
   the real CLI and its HDF5 file.
@@ -17,7 +18,6 @@ unloading rate then ends in ``time_limit``, which is a documented outcome.
 """
 from __future__ import annotations
 
-import importlib.util
 import math
 import os
 import subprocess
@@ -32,17 +32,14 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
+from vibrosweep import stress_contract as stress
 from vibrosweep.parameters import (REFERENCE_RIG, DimensionlessParameters, Protocol, Vibration,
                                    to_dimensionless)
 from vibrosweep.physics import initial_state
-from vibrosweep.solvers import PointResult, SolverOptions, select_method, solve
+from vibrosweep.solvers import SolverOptions, select_method, solve
 from vibrosweep.status import Status
 
 ROOT = Path(__file__).resolve().parents[2]
-_SPEC = importlib.util.spec_from_file_location("vibrosweep_stress_script",
-                                               ROOT / "scripts" / "stress.py")
-stress = importlib.util.module_from_spec(_SPEC)
-_SPEC.loader.exec_module(stress)
 
 #: Wall-clock limit of one draw [s]; the contract allows stress.WALL_SLACK on top.
 MAX_WALL = 4.0
@@ -125,9 +122,15 @@ def test_every_draw_ends_in_time_with_a_status_that_explains_its_numbers_long(me
     _check_draw(method, data.draw(scenes(method)))
 
 
-def test_the_stress_script_runs_and_prints_its_table(capsys):
-    assert stress.main(["--draws", "6", "--seed", "3", "--max-wall", "3"]) in (0, 1)
-    table = capsys.readouterr().out
+def test_the_stress_script_runs_and_prints_its_table():
+    # run as a user runs it, against this tree's package (tests import nothing from scripts/)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "stress.py"), "--draws", "6",
+                          "--seed", "3", "--max-wall", "3"], capture_output=True, text=True,
+                         timeout=600, env=env)
+    assert out.returncode in (0, 1), out.stderr
+    table = out.stdout
     for row in ("draws", "status detached", "failures (contract violations)", "slowest point",
                 "total wall"):
         assert row in table

@@ -372,25 +372,24 @@ def solve_high_frequency(params: DimensionlessParameters, protocol: Protocol,
     ã = :data:`DETACHED_RADIUS`. The moving averages are differences of the dense quadratures
     on a uniform grid of ``points_per_period`` points per period; the largest is refined by a
     bounded scalar search on the dense output. ``method="LSODA"`` (default) switches between
-    Adams and BDF by itself and is about 8× faster than Radau here, but it would accept a NaN
-    from a state outside the physical domain instead of rejecting the step: the first such
+    Adams and BDF by itself and is several times faster than Radau here, but it would accept a
+    NaN from a state outside the physical domain instead of rejecting the step: the first such
     evaluation abandons the LSODA attempt and the run is repeated with Radau (whose Newton
     iteration rejects such steps); ``message`` says so.
 
-    Cost, measured on the study parameters (k̃ = 0.0774, ζ = 0.0317, ṽ0 = 9.168e-4,
-    α = 0.531, F̃_c0 = −6.547) at rtol 1e-8 on one core: LSODA 5–30 ms per vibration period
-    (40–200 steps per period: the closing phase of every cycle is stiff), Radau 40–130 ms;
-    the short scene r̃ = −1, t̃_on = 5, t̃_u = 20, X̃_b = 2, f̃ = 60 (270 periods) takes 1.3 s.
-    The full model's compiled kernel is 100–200× faster per period; speed is secondary here.
+    The closing phase of every cycle is stiff, so each vibration period takes tens to hundreds
+    of steps: the run is far slower per period than the full model's compiled kernel (timings
+    in docs/measurements.md); speed is secondary here.
 
     What it is the limit of: the sphere stops oscillating as f̃ grows, but the mean indentation
     δ̃0 + r̃ (t̃ − t̃_u) is that of a rigid spring (displacement control). On the study rig the
     spring is soft (k̃ ≪ k̃_c ≈ 3, force control), so the model as written is NOT the
-    high-frequency limit of the full model there: X̃_b = 2 gives 21.26 at f̃ = 30–120 against
-    the full model's 7.72–7.82 (it unloads about 40× faster in force). Driven with the full
+    high-frequency limit of the full model there: it unloads far faster in force and its
+    pull-off converges in f̃ to a value well above the full model's. Driven with the full
     model's own mean path (``mean_indentation``, :func:`mean_indentation_from_history`) it
-    converges to the full model's period-averaged contact force as ~1/f̃² (relative 3.5e-2,
-    7.9e-3, 1.6e-3 at f̃ = 30, 60, 120; tests/unit/test_companion.py).
+    converges to the full model's period-averaged contact force as ~1/f̃²
+    (tests/unit/test_companion.py; the numbers are in docs/models.md and
+    docs/measurements.md).
 
     Parameters
     ----------

@@ -9,7 +9,7 @@ numbers, strings); what the keys mean is checked by the callers, :mod:`vibroswee
 Every failure raises :class:`DocumentError` with one line naming the file::
 
     conf.yaml: YAML error at line 7, column 3: duplicate key 'k' (first at line 4)
-    conf.toml: TOML syntax error: Expected '=' after a key in a key/value pair (at line 2, column 5)
+    conf.toml: TOML syntax error: Cannot overwrite a value (at line 2, column 6)
     conf.json: unsupported file type '.json': use .toml, .yaml, .yml
 
 :func:`vibrosweep.config.load_config` re-raises it as :class:`vibrosweep.config.ConfigError`

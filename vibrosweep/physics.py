@@ -5,7 +5,9 @@ force F̃ = F/(π R Δγ0), time t̃ = ω_n t. Forces are positive when adhesive
 into the substrate) and negative when compressive.
 
 These functions are the reference implementation: the compiled kernel (:mod:`vibrosweep.kernel`)
-repeats the right-hand side in numba and is tested against :func:`full_model_rhs`.
+repeats the right-hand side in numba and is tested against :func:`full_model_rhs`; the
+Gent–Schultz law itself (:func:`gent_schultz_rate`, :func:`gent_schultz_slope`) is written
+once, here, and compiled by the kernel as it is.
 """
 from __future__ import annotations
 
@@ -153,7 +155,9 @@ def equilibrium_radius(force: float) -> float:
     if not force < 1.5:
         raise ValueError(f"force {force!r} has no JKR equilibrium: must be < 1.5")
     a_hi = max(2.0 * JKR_PULL_OFF_RADIUS, (abs(force) + 3.0) ** (1.0 / 3.0) * 2.0)
-    from scipy.optimize import brentq  # here: importing scipy.optimize costs 0.4 s per process
+    # here, not at the top: importing scipy.optimize is slow (docs/measurements.md), and a
+    # process that computes no initial state (--help, info, reading a config) need not pay it
+    from scipy.optimize import brentq
     return brentq(lambda a: float(jkr_force(a)) - force, JKR_PULL_OFF_RADIUS, a_hi,
                   xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
 

@@ -50,12 +50,11 @@ adhesive (MODEL.md §1). The steps, each a function here:
 Uncertainty: 95 % intervals from the covariance of the M-estimator (sandwich, so that the
 residuals may be heteroscedastic: A⁻¹ B A⁻¹ with A = Σ ψ'(r) JᵢᵀJᵢ, B = Σ (ψ(r)/(1 − hᵢ))² JᵢᵀJᵢ,
 hᵢ the leverage (HC3), Student t quantile), on ln E*_0, ln Δγ0, ln v0 and α — this is the
-reported interval. On synthetic campaigns from the model (tests/integration/test_fit_cli.py,
-docs/fit.md) it covers the truth 88–100 % of the time per parameter over 40 seeds, with
-biases ≤ 0.5 standard error. A bootstrap over tests (tests resampled with replacement, the
-law refitted) is also given: it also captures differences between tests that the noise does
-not explain, but with a handful of tests, each covering its own decade of speed, it is coarse
-(and it leaves out a resample's missing speed decades). Goodness of fit: R² of ln Δγ_eff, the residual
+reported interval; its coverage on synthetic campaigns from the model is measured in
+docs/fit.md (tests/integration/test_fit_cli.py checks it). A bootstrap over tests (tests
+resampled with replacement, the law refitted) is also given: it also captures differences
+between tests that the noise does not explain, but with a handful of tests, each covering its
+own decade of speed, it is coarse (and it leaves out a resample's missing speed decades). Goodness of fit: R² of ln Δγ_eff, the residual
 scale, and each test's mean and spread of residuals (a test offset beyond its scatter means
 the tests disagree: the covariance interval is then too narrow).
 """

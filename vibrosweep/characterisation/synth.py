@@ -14,14 +14,14 @@ detaches. Two stages, so that noise can be drawn many times from one solve:
 
 The load cell reads the spring reaction F_k = k (x − x_k) (MODEL.md §3), not the contact
 force F_c that MODEL.md §5 puts into the JKR relations. They differ by the sphere's inertia and
-damping, m x'' + c x': up to pull-off that is below 0.3 mN at ≤ 200 µm/s and a few mN in the
-ringing right after a 1000 µm/s test starts (the rig: 1 mN resolution). The fit, like a lab,
+damping, m x'' + c x' (small against the rig's 1 mN resolution up to pull-off except in the
+ringing right after the fastest tests start; docs/measurements.md). The fit, like a lab,
 takes the load cell for F_c. After detachment the sphere rings freely on the spring
 (F_c = 0), integrated exactly; the camera sees no contact (radius 0).
 
 Integration: the implicit Rosenbrock method at rtol 1e-8 (quasi-static unloading is stiff for an
 explicit method: its step is held by the contact resonance, not by accuracy; the Rosenbrock
-pair takes ~50× fewer steps and agrees with ``dopri5`` to 1e-10 in detachment time). Between
+pair takes far fewer steps for the same detachment time, docs/measurements.md). Between
 accepted steps the radius and position are cubic Hermite interpolants with the exact
 derivatives (ã' from the Gent–Schultz law, x̃' from the state).
 """

@@ -69,7 +69,7 @@ class _LazyGroup(click.Group):
 
     #: command name -> (module, attribute)
     lazy = {"fit": ("vibrosweep.cli_fit", "fit"), "synth": ("vibrosweep.cli_fit", "synth"),
-            "plot": ("vibrosweep.cli_plot", "plot")}
+            "plot": ("vibrosweep.cli_plot", "plot"), "effective": ("vibrosweep.cli_effective", "effective")}
 
     def list_commands(self, ctx):
         return sorted({*super().list_commands(ctx), *self.lazy})

@@ -529,3 +529,362 @@ def fit_result_file(path, kink: float = KINK_TIME,
     finally:
         ds.close()
     return EffectiveMap(source, physical, dims, coords, tuple(points), quantity)
+
+
+# ----------------------------------------------------------------------------- measured tests
+_CAMPAIGN_SECTIONS = ("campaign", "data", "effective", "tests")
+_CAMPAIGN_KEYS = ("name", "radius_mm", "pixel_size_um")
+_EFFECTIVE_KEYS = ("kink_s",)
+#: keys of a test: those of `vibrosweep fit` (docs/fit.md) and the vibration's
+_FIT_TEST_KEYS = ("id", "file", "rate_um_per_s", "group", "select", "columns", "units",
+                  "force_sign")
+_VIBRATION_KEYS = ("amplitude_um", "frequency_Hz", "unloading_start_s")
+_TEST_KEYS = (*_FIT_TEST_KEYS, *_VIBRATION_KEYS)
+
+
+@dataclass(frozen=True)
+class VibratingTest:
+    """One measured vibrating test: ``spec`` (the characterisation's TestSpec: file, columns,
+    units, force sign), amplitude [m], frequency [Hz], unloading_start [s] in the record's
+    time, rate [m/s] (None when not given: it is reported, not used)."""
+
+    spec: object
+    amplitude: float
+    frequency: float
+    unloading_start: float
+    rate: float | None
+
+
+@dataclass(frozen=True)
+class VibratingCampaign:
+    """A validated campaign of vibrating tests: source, name, radius R [m], pixel_size [m] or
+    None, kink [s], tests (:class:`VibratingTest`)."""
+
+    source: str
+    name: str
+    radius: float
+    pixel_size: float | None
+    kink: float
+    tests: tuple
+
+
+def _campaign_error(source: str, key: str, what: str, value=None) -> EffectiveDataError:
+    shown = "" if value is None else f" = {value!r}"
+    return EffectiveDataError(f"{source}: {key}{shown}: {what}")
+
+
+def _check_keys(source: str, where: str, table, allowed, kind="key") -> None:
+    for name in table:
+        if name not in allowed:
+            close = difflib.get_close_matches(str(name), allowed, n=1)
+            hint = (f"did you mean {close[0]!r}?" if close else
+                    f"allowed: {', '.join(allowed)}")
+            raise _campaign_error(source, f"{where}.{name}" if where else str(name),
+                                  f"unknown {kind}; {hint}")
+
+
+def _number(source: str, key: str, value, low=None, low_open=True, unit="") -> float:
+    if isinstance(value, str):
+        raise _campaign_error(source, key, "is a string: write a number (YAML 1.1 reads 1e-3 "
+                              "as text: write 1.0e-3)", value)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not math.isfinite(value):
+        raise _campaign_error(source, key, "must be a finite number", value)
+    if low is not None and (value <= low if low_open else value < low):
+        raise _campaign_error(source, key, f"must be {'>' if low_open else '>='} {low:g}"
+                              f"{' ' + unit if unit else ''}", value)
+    return float(value)
+
+
+def _read_document(path: Path):
+    source = str(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".toml", ".yaml", ".yml"):
+        raise EffectiveDataError(f"{source}: unsupported file type {suffix or '(none)'!r}: "
+                                 "use .toml, .yaml or .yml")
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise EffectiveDataError(f"{source}: cannot read the file: "
+                                 f"{getattr(exc, 'strerror', None) or exc}") from None
+    try:
+        if suffix == ".toml":
+            return tomllib.loads(text)
+        import yaml
+        return yaml.safe_load(text)
+    except Exception as exc:  # tomllib.TOMLDecodeError, yaml.YAMLError: one line
+        raise EffectiveDataError(f"{source}: syntax error: "
+                                 f"{str(exc).splitlines()[0]}") from None
+
+
+def load_vibrating_campaign(path) -> VibratingCampaign:
+    """Load a campaign of vibrating tests (TOML or YAML), the conventions of ``vibrosweep fit``
+    (docs/fit.md: ``[campaign]``, ``[data]``, ``[[tests]]`` with columns, units, force sign),
+    each test with ``amplitude_um``, ``frequency_Hz`` and optionally ``unloading_start_s``
+    (default 0: the record starts when unloading starts) and ``rate_um_per_s``; an optional
+    ``[effective]`` section sets ``kink_s`` (default :data:`KINK_SECONDS`). Data files are read
+    by :func:`fit_campaign_tests`. Raises EffectiveDataError (one line: file, key, value)."""
+    from .characterisation import CampaignError, campaign_from_dict
+
+    path = Path(path)
+    source = str(path)
+    doc = _read_document(path)
+    if not isinstance(doc, dict):
+        raise EffectiveDataError(f"{source}: the top level must be sections [campaign], "
+                                 "[[tests]], not " + type(doc).__name__)
+    _check_keys(source, "", doc, _CAMPAIGN_SECTIONS, "section")
+    for required in ("campaign", "tests"):
+        if required not in doc:
+            raise _campaign_error(source, required, "missing required section")
+    head = doc["campaign"] if isinstance(doc["campaign"], dict) else {}
+    _check_keys(source, "campaign", head, _CAMPAIGN_KEYS)
+    settings = doc.get("effective") or {}
+    if not isinstance(settings, dict):
+        raise _campaign_error(source, "effective", "must be a table")
+    _check_keys(source, "effective", settings, _EFFECTIVE_KEYS)
+    kink = (_number(source, "effective.kink_s", settings["kink_s"], 0.0, low_open=False,
+                    unit="s") if "kink_s" in settings else KINK_SECONDS)
+    tests_raw = doc["tests"]
+    if not isinstance(tests_raw, list) or not tests_raw:
+        raise _campaign_error(source, "tests", "must be a non-empty list of test tables "
+                              "([[tests]] in TOML)")
+    plain, vib = [], []
+    for i, t in enumerate(tests_raw):
+        where = f"tests[{i}]"
+        if not isinstance(t, dict):
+            raise _campaign_error(source, where, "must be a table")
+        _check_keys(source, where, t, _TEST_KEYS)
+        for key in ("amplitude_um", "frequency_Hz"):
+            if key not in t:
+                raise _campaign_error(source, f"{where}.{key}", "missing required key (the "
+                                      "test's vibration)")
+        amp = _number(source, f"{where}.amplitude_um", t["amplitude_um"], 0.0,
+                      low_open=False, unit="µm")
+        freq = _number(source, f"{where}.frequency_Hz", t["frequency_Hz"], 0.0, unit="Hz")
+        start = (_number(source, f"{where}.unloading_start_s", t["unloading_start_s"])
+                 if "unloading_start_s" in t else 0.0)
+        rate = t.get("rate_um_per_s")
+        vib.append((amp * 1e-6, freq, start, None if rate is None else abs(rate) * 1e-6))
+        rest = {k: v for k, v in t.items() if k not in _VIBRATION_KEYS}
+        rest.setdefault("rate_um_per_s", 1.0)   # not used by this fit; fit's parser needs one
+        plain.append(rest)
+    try:
+        parsed = campaign_from_dict({"campaign": head, "data": doc.get("data"),
+                                     "tests": plain}, source, path.parent)
+    except CampaignError as exc:
+        raise EffectiveDataError(str(exc)) from None
+    tests = tuple(VibratingTest(spec, *v) for spec, v in zip(parsed.tests, vib))
+    return VibratingCampaign(source, parsed.name, parsed.radius, parsed.pixel_size, kink, tests)
+
+
+@dataclass(frozen=True)
+class MeasuredFit:
+    """The effective fit of one measured test: ``test`` (:class:`VibratingTest`), ``fit``
+    (:class:`WindowFit`, SI: E*_eff [Pa], Δγ_eff [J/m²], window [s] of the record's time)."""
+
+    test: VibratingTest
+    fit: WindowFit
+
+    def row(self) -> dict:
+        """JSON row (the same keys as a result file's physical rows, ratios excepted)."""
+        f, t = self.fit.fit, self.test
+        return {"id": t.spec.id, "amplitude_um": t.amplitude * 1e6,
+                "frequency_Hz": t.frequency,
+                "modulus_MPa": f.modulus * 1e-6,
+                "modulus_MPa_ci95": [c * 1e-6 for c in f.modulus_ci],
+                "work_of_adhesion_mJ_per_m2": f.work_of_adhesion * 1e3,
+                "work_of_adhesion_mJ_per_m2_ci95": [c * 1e3 for c in f.work_of_adhesion_ci],
+                "residual_rms_mN": f.residual_rms * 1e3,
+                "window_start_s": self.fit.start - t.unloading_start,
+                "window_end_s": self.fit.end - t.unloading_start,
+                "radius_range_mm": [r * 1e3 for r in self.fit.radius_range],
+                "samples": f.n, "status": "fitted", "message": "fitted"}
+
+
+def fit_campaign_tests(campaign: VibratingCampaign) -> tuple:
+    """Read every test of a vibrating campaign (the checks of ``vibrosweep fit``: columns,
+    numbers, evenly spaced frames, plausible radii, the force sign) and fit it
+    (:func:`fit_measured`). Raises EffectiveDataError naming the data file for data too sparse
+    for the method or not period-averaged."""
+    from .characterisation import CampaignError, read_test
+
+    out = []
+    for test in campaign.tests:
+        try:
+            data = read_test(test.spec, campaign.pixel_size, campaign.radius)
+        except CampaignError as exc:
+            raise EffectiveDataError(str(exc)) from None
+        where = f"{data.source} ({test.spec.key}): "
+        out.append(MeasuredFit(test, fit_measured(data.time, data.radius, data.force,
+                                                  campaign.radius, test.frequency,
+                                                  test.unloading_start, campaign.kink,
+                                                  where)))
+    return tuple(out)
+
+
+# ----------------------------------------------------------------------------- pull-offs
+@dataclass(frozen=True)
+class PullOffComparison:
+    """Measured against predicted pull-offs (Fig. 6b): per CSV row amplitude [µm],
+    frequency [Hz], measured [mN] and its sd [mN] (NaN: not given), predicted [mN]."""
+
+    amplitude_um: np.ndarray
+    frequency_Hz: np.ndarray
+    measured_mN: np.ndarray
+    measured_sd_mN: np.ndarray
+    predicted_mN: np.ndarray
+    source: str
+
+
+PULL_OFF_COLUMNS = ("amplitude_um", "frequency_Hz", "pull_off_mN", "pull_off_sd_mN")
+
+
+def read_pull_offs(path, result_path) -> PullOffComparison:
+    """A CSV of measured pull-offs (header ``amplitude_um,frequency_Hz,pull_off_mN[,
+    pull_off_sd_mN]``; ``#`` lines skipped) matched to the predicted ``pull_off_N`` of a
+    physical result file at the same amplitude and frequency (other axes of length 1). Raises
+    EffectiveDataError naming the file, the line and the grid's values."""
+    import xarray as xr
+
+    source = str(path)
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as handle:
+            lines = [(n, line) for n, line in enumerate(handle, start=1)
+                     if line.strip() and not line.lstrip().startswith("#")]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise EffectiveDataError(f"{source}: cannot read the file: "
+                                 f"{getattr(exc, 'strerror', None) or exc}") from None
+    if not lines:
+        raise EffectiveDataError(f"{source}: empty: expected a header "
+                                 f"{','.join(PULL_OFF_COLUMNS)}")
+    header = [h.strip() for h in next(csv.reader([lines[0][1]]))]
+    for name in PULL_OFF_COLUMNS[:3]:
+        if name not in header:
+            close = difflib.get_close_matches(name, header, n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise EffectiveDataError(f"{source}: column {name!r} not found; the header has "
+                                     f"{', '.join(map(repr, header))}{hint}")
+    rows = []
+    for n, line in lines[1:]:
+        fields = next(csv.reader([line]))
+        if len(fields) != len(header):
+            raise EffectiveDataError(f"{source}: line {n}: {len(fields)} fields, the header "
+                                     f"has {len(header)}")
+        values = []
+        for name in PULL_OFF_COLUMNS:
+            if name not in header:
+                values.append(math.nan)
+                continue
+            text = fields[header.index(name)].strip()
+            try:
+                values.append(float(text) if text or name == "pull_off_sd_mN" else math.nan)
+            except ValueError:
+                raise EffectiveDataError(f"{source}: line {n}: {name} = {text!r} is not a "
+                                         "number") from None
+            if name != "pull_off_sd_mN" and not math.isfinite(values[-1]):
+                raise EffectiveDataError(f"{source}: line {n}: {name} is empty or not finite")
+        rows.append((n, *values))
+    if not rows:
+        raise EffectiveDataError(f"{source}: no data rows")
+    ds = xr.open_dataset(result_path, engine="h5netcdf")
+    try:
+        if _text_attr(ds.attrs.get("units_of_config", "")) != "physical" or \
+                "pull_off_N" not in ds or "amplitude_um" not in ds.pull_off_N.dims or \
+                "frequency_Hz" not in ds.pull_off_N.dims:
+            raise EffectiveDataError(f"{result_path}: the parity plot needs a physical result "
+                                     "file over amplitude_um and frequency_Hz")
+        po = ds.pull_off_N
+        others = [d for d in po.dims if d not in ("amplitude_um", "frequency_Hz")]
+        if any(po.sizes[d] != 1 for d in others):
+            raise EffectiveDataError(f"{result_path}: axes {', '.join(others)} have more than "
+                                     "one value: the parity plot compares one scene per "
+                                     "amplitude and frequency")
+        po = po.isel({d: 0 for d in others})
+        amps, freqs = po.amplitude_um.values, po.frequency_Hz.values
+        predicted = []
+        for n, amp, freq, *_ in rows:
+            i = np.flatnonzero(np.isclose(amps, amp, rtol=1e-9, atol=1e-9))
+            j = np.flatnonzero(np.isclose(freqs, freq, rtol=1e-9, atol=1e-9))
+            if not i.size or not j.size:
+                raise EffectiveDataError(
+                    f"{source}: line {n}: amplitude {amp:g} µm, frequency {freq:g} Hz is not "
+                    f"on the grid of {result_path} (amplitudes {', '.join(f'{v:g}' for v in amps)}"
+                    f" µm; frequencies {', '.join(f'{v:g}' for v in freqs)} Hz)")
+            predicted.append(float(po.values[i[0], j[0]] if po.dims[0] == "amplitude_um"
+                                   else po.values[j[0], i[0]]) * 1e3)
+    finally:
+        ds.close()
+    arr = np.array([r[1:] for r in rows], dtype=float)
+    return PullOffComparison(arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3], np.array(predicted),
+                             source)
+
+
+# ----------------------------------------------------------------------------- writing
+def write_effective(path, result: EffectiveMap | None = None, measured=()) -> None:
+    """Write the fits as a small HDF5 file (netCDF-4: xarray opens it). The model's fits at
+    the root, over the result file's dimensions (variables ``modulus_ratio``,
+    ``work_of_adhesion_ratio``, their ``_ci95_low``/``_ci95_high``, ``residual_rms``,
+    ``window_start``, ``window_end`` (1/ω_n after unloading starts), ``samples``, ``fitted``
+    (int8) and, for a physical file, ``modulus_MPa``, ``work_of_adhesion_mJ_per_m2`` and
+    their intervals, ``residual_rms_mN``); the measured tests in group ``measured`` over
+    dimension ``test``."""
+    import xarray as xr
+    from .version import __version__
+
+    path = Path(path)
+    attrs = {"title": "effective JKR properties under vibration (vibrosweep effective)",
+             "vibrosweep_version": __version__,
+             "method": "two-parameter least-squares JKR fit of the averaged unloading curve, "
+                       "from the kink's end to the pull-off (docs/effective.md)"}
+    units = {"modulus_MPa": ("MPa", "effective contact modulus E*_eff"),
+             "work_of_adhesion_mJ_per_m2": ("mJ/m2", "effective work of adhesion dgamma_eff"),
+             "modulus_ratio": ("1", "E*_eff / E* (the model's modulus)"),
+             "work_of_adhesion_ratio": ("1", "dgamma_eff / dgamma0"),
+             "residual_rms": ("1", "RMS force residual of the fit (pi R dgamma0)"),
+             "residual_rms_mN": ("mN", "RMS force residual of the fit"),
+             "window_start": ("1", "window start after unloading starts (1/omega_n)"),
+             "window_end": ("1", "window end (pull-off) after unloading starts (1/omega_n)"),
+             "window_start_s": ("s", "window start after unloading starts"),
+             "window_end_s": ("s", "window end (pull-off) after unloading starts"),
+             "samples": ("1", "samples in the window"),
+             "fitted": ("1", "1 if the point was fitted")}
+
+    def variables(rows, dims, shape):
+        out = {}
+        for key, (unit, long_name) in units.items():
+            if not any(key in r for r in rows):
+                continue
+            values = np.array([np.nan if r.get(key) is None else r[key] for r in rows],
+                              dtype=float).reshape(shape)
+            if key == "fitted":
+                values = np.array([r["status"] == "fitted" for r in rows],
+                                  dtype=np.int8).reshape(shape)
+            out[key] = (dims, values, {"units": unit, "long_name": long_name})
+            ci = key + "_ci95"
+            if any(r.get(ci) is not None for r in rows):
+                for side, k in (("low", 0), ("high", 1)):
+                    v = np.array([np.nan if r.get(ci) is None else r[ci][k] for r in rows],
+                                 dtype=float).reshape(shape)
+                    out[f"{key}_ci95_{side}"] = (dims, v, {
+                        "units": unit, "long_name": f"{long_name}, 95 % interval {side}"})
+        return out
+
+    if result is not None:
+        rows = [p.row() for p in result.points]
+        for r in rows:
+            r["fitted"] = 1
+        ds = xr.Dataset(variables(rows, result.dims, result.shape),
+                        coords={d: (d, result.coords[d]) for d in result.dims},
+                        attrs={**attrs, "result_file": result.source})
+    else:
+        ds = xr.Dataset(attrs=attrs)
+    ds.to_netcdf(path, engine="h5netcdf", mode="w")
+    if measured:
+        rows = [m.row() for m in measured]
+        for r in rows:
+            r["fitted"] = 1
+        mds = xr.Dataset(variables(rows, ("test",), (len(rows),)), coords={
+            "test": ("test", [r["id"] for r in rows]),
+            "amplitude_um": ("test", [r["amplitude_um"] for r in rows], {"units": "um"}),
+            "frequency_Hz": ("test", [r["frequency_Hz"] for r in rows], {"units": "Hz"})})
+        mds.to_netcdf(path, engine="h5netcdf", mode="a", group="measured")

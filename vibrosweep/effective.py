@@ -663,8 +663,7 @@ def load_vibrating_campaign(path) -> VibratingCampaign:
         freq = _number(source, f"{where}.frequency_Hz", t["frequency_Hz"], 0.0, unit="Hz")
         start = (_number(source, f"{where}.unloading_start_s", t["unloading_start_s"])
                  if "unloading_start_s" in t else 0.0)
-        rate = t.get("rate_um_per_s")
-        vib.append((amp * 1e-6, freq, start, None if rate is None else abs(rate) * 1e-6))
+        vib.append((amp * 1e-6, freq, start, "rate_um_per_s" in t))
         rest = {k: v for k, v in t.items() if k not in _VIBRATION_KEYS}
         rest.setdefault("rate_um_per_s", 1.0)   # not used by this fit; fit's parser needs one
         plain.append(rest)
@@ -673,7 +672,8 @@ def load_vibrating_campaign(path) -> VibratingCampaign:
                                      "tests": plain}, source, path.parent)
     except CampaignError as exc:
         raise EffectiveDataError(str(exc)) from None
-    tests = tuple(VibratingTest(spec, *v) for spec, v in zip(parsed.tests, vib))
+    tests = tuple(VibratingTest(spec, amp, freq, start, spec.rate if given else None)
+                  for spec, (amp, freq, start, given) in zip(parsed.tests, vib))
     return VibratingCampaign(source, parsed.name, parsed.radius, parsed.pixel_size, kink, tests)
 
 

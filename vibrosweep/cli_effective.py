@@ -51,7 +51,8 @@ def _table(rows, physical: bool) -> str:
         lines.append(f"{'point':<28} {'E*_eff/E*':>10} {'95 %':>18} {'dgamma_eff/dgamma0':>18} "
                      f"{'95 %':>20} {'rms':>8} {'window':>18} {'n':>6}")
     for r in rows:
-        point = r.get("id") or " ".join(f"{k}={v:g}" for k, v in r.items()
+        point = (f"{r['id']} ({r['amplitude_um']:g} um, {r['frequency_Hz']:g} Hz)" if "id" in r
+                 else None) or " ".join(f"{k}={v:g}" for k, v in r.items()
                                         if k in r.get("_axes", ()))
         if r["status"] != "fitted":
             lines.append(f"{point:<28} skipped: {r['message']}")

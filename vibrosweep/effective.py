@@ -33,8 +33,8 @@ at falling force (the unstable branch of a load-controlled test, which detaches)
 kink's end the mean crack has not yet settled onto the unloading. Measured on the rig preset
 (docs/effective.md): after unloading starts the mean crack speed −dā/dt settles within 10–50
 time units (1/ω_n; 0.14–0.7 s) under vibration, so ``kink`` = 50 (the issue's hand rule); the
-fitted values move by < 0.1 % under vibration and by < 2 % without it when the start moves
-anywhere between 0 and 1000 time units.
+fitted values move by < 0.06 % under vibration and by 0.35 % without it when the start moves
+anywhere between 0 and 200 time units (0.35 % and 1.7 % between 0 and 1000).
 
 **The samples** (:func:`uniform_samples`): the stored histories are the solver's nodes — one
 row per resolved period, one per macro-step of the envelope method — bunched near the start

@@ -140,7 +140,7 @@ def effective(result, campaign, as_json, plot, pull_offs, parity, output, overwr
             if as_json:
                 click.echo(json.dumps({k: _json_safe(v) for k, v in row.items()}))
             else:
-                row["_axes"] = fitted.dims
+                row["_axes"] = (*fitted.dims, *(k for k in fitted.keys if k not in fitted.dims))
                 rows.append(row)
         skipped = sum(p.fit is None for p in fitted.points)
         if skipped:

@@ -402,7 +402,9 @@ class EffectiveMap:
     """Effective fits of every point of a result file: ``dims`` (names, the file's order),
     ``coords`` (name -> 1-D values), ``points`` (:class:`PointFit`, C order), ``physical``
     (a physical config's file: MPa and mJ/m² are known), ``source`` (the path), ``quantity``
-    (dimension name -> its ``quantity`` attribute: ``amplitude``, ``frequency``, …)."""
+    (axis key -> its ``quantity`` attribute: ``amplitude``, ``frequency``, …), ``keys`` (the
+    grid's axis keys: the dimensions of a product grid, the coordinates along ``point`` of a
+    points grid), ``coord_attrs`` (units and long names of the coordinates)."""
 
     source: str
     physical: bool
@@ -410,6 +412,8 @@ class EffectiveMap:
     coords: dict
     points: tuple
     quantity: dict = field(default_factory=dict)
+    keys: tuple = ()
+    coord_attrs: dict = field(default_factory=dict)
 
     @property
     def shape(self) -> tuple:
@@ -456,7 +460,10 @@ def fit_result_file(path, kink: float = KINK_TIME,
         if "axes" not in attrs:
             raise EffectiveDataError(f"{source}: not a result file of format 2 (no 'axes' "
                                      "attribute): run the config again with vibrosweep run")
-        dims = tuple(_text_attr(attrs["axes"]).split())
+        keys = tuple(_text_attr(attrs["axes"]).split())
+        # a points grid has one dimension 'point'; its keys are coordinates along it
+        points_grid = _text_attr(attrs.get("grid_kind", "product")) == "points"
+        dims = ("point",) if points_grid else keys
         histories = {}
         kinds = set()
         if "histories" in handle:
@@ -473,20 +480,30 @@ def fit_result_file(path, kink: float = KINK_TIME,
                 histories[index] = (name, group["time"][()], group["mean_radius"][()],
                                     group["mean_spring_force"][()])
     if not histories:
-        what = "only raw histories" if kinds else "no histories"
+        what = {frozenset({"raw"}): "only raw histories", frozenset(): "no histories"}.get(
+            frozenset(kinds), "no readable averaged histories (no <dim>_index attributes)")
         raise NoHistories(f"{source}: {what}: the effective fit needs averaged histories; run "
                           "the config again with --set output.histories=averaged")
     physical = _text_attr(attrs.get("units_of_config", "")) == "physical"
     ds = xr.open_dataset(path, engine="h5netcdf")
     try:
-        coords = {d: np.asarray(ds[d].values) for d in dims}
-        quantity = {d: _text_attr(ds[d].attrs.get("quantity", d)) for d in dims}
-        freq_dims = [d for d in dims if quantity[d] == "frequency"]
-        amp_dims = [d for d in dims if quantity[d] == "amplitude"]
+        coords = {d: np.asarray(ds[d].values) for d in dict.fromkeys((*dims, *keys))}
+        coord_attrs = {d: {k: _text_attr(ds[d].attrs[k]) for k in ("units", "long_name")
+                           if k in ds[d].attrs} for d in coords}
+        # a points file's coordinates carry no 'quantity': the key names the quantity
+        named = {"amplitude_um": "amplitude", "frequency_Hz": "frequency"}
+        quantity = {d: _text_attr(ds[d].attrs.get("quantity", named.get(d, d))) for d in keys}
+        freq_keys = [d for d in keys if quantity[d] == "frequency"]
+        amp_keys = [d for d in keys if quantity[d] == "amplitude"]
+
+        def axes_of(index):
+            if points_grid:
+                return {"point": int(index[0]), **{k: coords[k][index[0]] for k in keys}}
+            return {d: coords[d][i] for d, i in zip(dims, index)}
         points = []
         for index in np.ndindex(*[len(coords[d]) for d in dims]):
             at = dict(zip(dims, index))
-            axes = {d: coords[d][i] for d, i in at.items()}
+            axes = axes_of(index)
             status = int(_point_value(ds, "status", at, 0))
             tu = _point_value(ds, "unloading_start", at)
             ref = {}
@@ -508,10 +525,10 @@ def fit_result_file(path, kink: float = KINK_TIME,
                 continue
             hist = histories.get(index)
             if hist is None and int(_point_value(ds, "shared", at, 0)) == 1:
+                zero = bool(amp_keys) and all(axes[k] == 0 for k in amp_keys)
                 for other, h in histories.items():
-                    same = all(other[k] == index[k] for k, d in enumerate(dims)
-                               if d not in freq_dims)
-                    zero = all(coords[d][index[dims.index(d)]] == 0 for d in amp_dims)
+                    other_axes = axes_of(other)
+                    same = all(other_axes[k] == axes[k] for k in keys if k not in freq_keys)
                     if same and zero:
                         hist = h
                         break
@@ -528,7 +545,8 @@ def fit_result_file(path, kink: float = KINK_TIME,
             points.append(PointFit(index, axes, w, message, tu, history=name, **ref))
     finally:
         ds.close()
-    return EffectiveMap(source, physical, dims, coords, tuple(points), quantity)
+    return EffectiveMap(source, physical, dims, coords, tuple(points), quantity, keys,
+                        coord_attrs)
 
 
 # ----------------------------------------------------------------------------- measured tests
@@ -873,8 +891,11 @@ def write_effective(path, result: EffectiveMap | None = None, measured=()) -> No
         rows = [p.row() for p in result.points]
         for r in rows:
             r["fitted"] = 1
-        ds = xr.Dataset(variables(rows, result.dims, result.shape),
-                        coords={d: (d, result.coords[d]) for d in result.dims},
+        coords = {d: (d, result.coords[d], result.coord_attrs.get(d, {})) for d in result.dims}
+        if result.dims == ("point",):
+            coords.update({k: ("point", result.coords[k], result.coord_attrs.get(k, {}))
+                           for k in result.keys})
+        ds = xr.Dataset(variables(rows, result.dims, result.shape), coords=coords,
                         attrs={**attrs, "result_file": result.source})
     else:
         ds = xr.Dataset(attrs=attrs)

@@ -29,13 +29,15 @@ class NothingToPlot(Exception):
 
 def _model_series(result):
     """{frequency: (amplitudes, rows)} of a product grid's slice (other axes at index 0)."""
-    amp = [d for d in result.dims if result.quantity.get(d) == "amplitude"]
-    freq = [d for d in result.dims if result.quantity.get(d) == "frequency"]
+    keys = result.keys or result.dims
+    amp = [d for d in keys if result.quantity.get(d) == "amplitude"]
+    freq = [d for d in keys if result.quantity.get(d) == "frequency"]
     if not amp:
         raise NothingToPlot(f"{result.source}: no amplitude axis to plot against")
     amp = amp[0]
     freq = freq[0] if freq else None
-    others = [d for d in result.dims if d not in (amp, freq)]
+    points_grid = result.dims == ("point",)
+    others = [] if points_grid else [d for d in result.dims if d not in (amp, freq)]
     series = {}
     for p in result.points:
         at = dict(zip(result.dims, p.index))

@@ -266,3 +266,23 @@ def test_parity_plot_and_off_grid_pull_off(rig_file, tmp_path):
     r = invoke(rig_file, "--pull-offs", csv, "--parity", tmp_path / "p.png")
     assert r.exit_code == 2
     assert "line 2: amplitude 50 µm, frequency 300 Hz is not on the grid" in r.stderr
+
+
+def test_points_file_equals_the_product_grid(rig_file, tmp_path):
+    """A points grid (one dimension 'point', the keys as coordinates along it) of the same two
+    scenes gives the product grid's fits (the same solves: 1e-12) and rows that name the
+    points' amplitude and frequency."""
+    (tmp_path / "pts.csv").write_text("amplitude_um,frequency_Hz\n40,300\n0,300\n")
+    cfg = {**RIG, "grid": {"points": str(tmp_path / "pts.csv")}}
+    path = tmp_path / "pts.h5"
+    vibrosweep.run(cfg, output=path, jobs=1)
+    rows = [json.loads(x) for x in invoke(path, "--json").stdout.splitlines()]
+    grid = {r["amplitude_um"]: r for r in
+            (json.loads(x) for x in invoke(rig_file, "--json").stdout.splitlines())}
+    assert [(r["point"], r["amplitude_um"], r["frequency_Hz"]) for r in rows] == \
+        [(0, 40.0, 300.0), (1, 0.0, 300.0)]
+    for r in rows:
+        g = grid[r["amplitude_um"]]
+        assert r["modulus_MPa"] == pytest.approx(g["modulus_MPa"], rel=1e-12)
+        assert r["work_of_adhesion_mJ_per_m2"] == pytest.approx(
+            g["work_of_adhesion_mJ_per_m2"], rel=1e-12)

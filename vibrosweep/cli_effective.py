@@ -41,32 +41,38 @@ def _interval(ci) -> str:
     return f"[{ci[0]:.4g}, {ci[1]:.4g}]" if ci else ""
 
 
+def _point_label(r) -> str:
+    """A row's point: a measured test's id, else its axes."""
+    if "id" in r:
+        return f"{r['id']} ({r['amplitude_um']:g} µm, {r['frequency_Hz']:g} Hz)"
+    return " ".join(f"{k}={v:g}" for k, v in r.items() if k in r.get("_axes", ()))
+
+
 def _table(rows, physical: bool) -> str:
     """A plain-text table of the JSON rows."""
     lines = []
+    labels = [_point_label(r) for r in rows]
+    w = max([28, *map(len, labels)])
     if physical:
-        lines.append(f"{'point':<28} {'E*_eff MPa':>10} {'95 %':>18} {'dgamma_eff mJ/m2':>16} "
+        lines.append(f"{'point':<{w}} {'E*_eff MPa':>10} {'95 %':>18} {'dgamma_eff mJ/m2':>16} "
                      f"{'95 %':>20} {'rms mN':>7} {'window s':>16} {'n':>6}")
     else:
-        lines.append(f"{'point':<28} {'E*_eff/E*':>10} {'95 %':>18} {'dgamma_eff/dgamma0':>18} "
+        lines.append(f"{'point':<{w}} {'E*_eff/E*':>10} {'95 %':>18} {'dgamma_eff/dgamma0':>18} "
                      f"{'95 %':>20} {'rms':>8} {'window':>18} {'n':>6}")
-    for r in rows:
-        point = (f"{r['id']} ({r['amplitude_um']:g} um, {r['frequency_Hz']:g} Hz)" if "id" in r
-                 else None) or " ".join(f"{k}={v:g}" for k, v in r.items()
-                                        if k in r.get("_axes", ()))
+    for r, point in zip(rows, labels):
         if r["status"] != "fitted":
-            lines.append(f"{point:<28} skipped: {r['message']}")
+            lines.append(f"{point:<{w}} skipped: {r['message']}")
             continue
         if physical:
             lines.append(
-                f"{point:<28} {r['modulus_MPa']:>10.4g} {_interval(r['modulus_MPa_ci95']):>18} "
+                f"{point:<{w}} {r['modulus_MPa']:>10.4g} {_interval(r['modulus_MPa_ci95']):>18} "
                 f"{r['work_of_adhesion_mJ_per_m2']:>16.5g} "
                 f"{_interval(r['work_of_adhesion_mJ_per_m2_ci95']):>20} "
                 f"{r['residual_rms_mN']:>7.3g} "
                 f"{r['window_start_s']:>7.3g}-{r['window_end_s']:<8.5g} {r['samples']:>6}")
         else:
             lines.append(
-                f"{point:<28} {r['modulus_ratio']:>10.4g} "
+                f"{point:<{w}} {r['modulus_ratio']:>10.4g} "
                 f"{_interval(r['modulus_ratio_ci95']):>18} {r['work_of_adhesion_ratio']:>18.5g} "
                 f"{_interval(r['work_of_adhesion_ratio_ci95']):>20} {r['residual_rms']:>8.3g} "
                 f"{r['window_start']:>8.4g}-{r['window_end']:<9.6g} {r['samples']:>6}")

@@ -1,4 +1,4 @@
-"""Benchmark: our compiled kernel vs maintained integrators on the full model (MODEL.md §3).
+"""Benchmark: our compiled kernel vs maintained integrators on the full model (docs/model.md §3).
 
 Measures the two claims of ``vibrosweep/kernel.py``:
   (1) a maintained integrator cannot simply be used: scipy's and CyRK's solvers evaluate the

@@ -1,6 +1,6 @@
 """Scaling benchmark: one pull-off map on loky (1 and 2 workers) and on a Dask LocalCluster.
 
-What it measures, on the study parameters (MODEL.md §2: k=0.0774 ζ=0.0317 ṽ0=9.168e-4 α=0.531
+What it measures, on the study parameters (docs/model.md §2: k=0.0774 ζ=0.0317 ṽ0=9.168e-4 α=0.531
 F̃_c0=-6.547) with fast unloading (r̃=-1, t̃_on=5, t̃_u=20; a run is tens to hundreds of ms),
 over amplitude linspace(0.5, 10, N) × frequency linspace(8, 30, N), solver defaults
 (method "auto", error_estimate on unless ``--no-error-estimate``):

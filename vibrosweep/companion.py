@@ -1,18 +1,18 @@
-"""Companion models of the vibroadhesion model (MODEL.md §4), as plain NumPy/SciPy functions.
+"""Companion models of the vibroadhesion model (docs/model.md §4), as plain NumPy/SciPy functions.
 
-Every quantity is dimensionless (MODEL.md §2) and marked ``[-]``: radius ã = a/a_r,
+Every quantity is dimensionless (docs/model.md §2) and marked ``[-]``: radius ã = a/a_r,
 indentation δ̃ = δ/δ_r, force F̃ = F/(π R Δγ0), time t̃ = ω_n t, frequency f̃ = 2π f/ω_n,
 spring stiffness k̃ = k/((4/3) E* a_r). Forces are positive when adhesive.
 
 The models, each there to be compared with the full model of :mod:`vibrosweep.solvers`:
 
 1. :func:`solve_high_frequency` — the high-frequency model: the oscillator is ignored and the
-   indentation is imposed, δ̃ = δ̄(t̃) + x̃_b(t̃) with δ̄ = δ̃0 + r̃ (t̃ − t̃_u)⁺ (MODEL.md §4.1).
+   indentation is imposed, δ̃ = δ̄(t̃) + x̃_b(t̃) with δ̄ = δ̃0 + r̃ (t̃ − t̃_u)⁺ (docs/model.md §4.1).
 2. :func:`resonance_frequency`, :func:`indentation_amplitude_ratio` — the linearised contact
-   resonance (MODEL.md §4.2).
+   resonance (docs/model.md §4.2).
 3. :func:`shui_mean_force`, :func:`shui_pull_off`, :func:`shui_large_amplitude_estimate` — the
-   force-controlled approximation of Shui et al. (2020) (MODEL.md §4.3).
-4. :func:`jkr_curve`, :func:`hertz_curve` — quasi-static reference curves (MODEL.md §4.4).
+   force-controlled approximation of Shui et al. (2020) (docs/model.md §4.3).
+4. :func:`jkr_curve`, :func:`hertz_curve` — quasi-static reference curves (docs/model.md §4.4).
 
 No files, no printing, no config objects: this module sits beside :mod:`vibrosweep.physics`.
 
@@ -39,7 +39,7 @@ from .physics import (JKR_PULL_OFF_RADIUS, equilibrium_radius, gent_schultz_rate
 from .status import Status
 
 #: The high-frequency run counts as detached when the contact radius falls to this [-]
-#: (ã → 0 in finite time once the crack runs away, MODEL.md §3).
+#: (ã → 0 in finite time once the crack runs away, docs/model.md §3).
 DETACHED_RADIUS = 1e-3
 
 #: A contact that would vanish within this fraction of a period (of one time unit without
@@ -101,7 +101,7 @@ def unloading_indentation(t, delta0: float, params: DimensionlessParameters,
                           protocol: Protocol):
     """Mean indentation of the high-frequency model, δ̄(t̃) = δ̃0 + r̃ (t̃ − t̃_u)⁺ [-].
 
-    The indentation itself is imposed (MODEL.md §4.1): unloading moves it at the rate r̃ of
+    The indentation itself is imposed (docs/model.md §4.1): unloading moves it at the rate r̃ of
     the spring's upper end, as if the spring were rigid.
     """
     t = np.asarray(t, dtype=float)
@@ -111,7 +111,7 @@ def unloading_indentation(t, delta0: float, params: DimensionlessParameters,
 def high_frequency_indentation(t: float, params: DimensionlessParameters, vibration: Vibration,
                                protocol: Protocol, delta0: float,
                                mean_indentation: Callable[[float], float] | None = None) -> float:
-    """Imposed indentation of the high-frequency model [-] (MODEL.md §4.1)::
+    """Imposed indentation of the high-frequency model [-] (docs/model.md §4.1)::
 
         δ̃(t̃) = δ̄(t̃) + x̃_b(t̃),   δ̄(t̃) = δ̃0 + r̃ (t̃ − t̃_u)⁺,
         x̃_b(t̃) = X̃_b sin(f̃ (t̃ − t̃_on)) for t̃ ≥ t̃_on, else 0.
@@ -129,7 +129,7 @@ def high_frequency_indentation(t: float, params: DimensionlessParameters, vibrat
 def high_frequency_rhs(t: float, a, params: DimensionlessParameters, vibration: Vibration,
                        protocol: Protocol, delta0: float,
                        mean_indentation: Callable[[float], float] | None = None) -> np.ndarray:
-    """Right-hand side of the high-frequency model, dã/dt̃ [-] (MODEL.md §4.1).
+    """Right-hand side of the high-frequency model, dã/dt̃ [-] (docs/model.md §4.1).
 
     With the imposed δ̃(t̃) of :func:`high_frequency_indentation`,
     G = 3/(8 ã) (ã² − δ̃)² and the Gent–Schultz law of the full model::
@@ -141,7 +141,7 @@ def high_frequency_rhs(t: float, a, params: DimensionlessParameters, vibration: 
     trial state that lands there means the step is too long; a NaN makes the implicit solvers
     reject it (Radau's Newton iteration stops on a non-finite stage and the step is shortened),
     whereas a large finite closing rate would be accepted as if it were physics and make the
-    step size collapse (MODEL.md §3, hazards). LSODA does not reject a NaN:
+    step size collapse (docs/model.md §3, hazards). LSODA does not reject a NaN:
     :func:`solve_high_frequency` watches for it and re-solves with Radau.
 
     Parameters
@@ -355,7 +355,7 @@ def solve_high_frequency(params: DimensionlessParameters, protocol: Protocol,
                          mean_indentation: Callable[[float], float] | None = None,
                          points_per_period: int = 64, t_end: float | None = None,
                          max_wall_seconds: float = math.inf) -> HighFrequencyResult:
-    """Run the high-frequency model (MODEL.md §4.1) through the protocol to detachment.
+    """Run the high-frequency model (docs/model.md §4.1) through the protocol to detachment.
 
     The oscillator is ignored and the indentation imposed,
     δ̃(t̃) = δ̃0 + r̃ (t̃ − t̃_u)⁺ + x̃_b(t̃) (:func:`high_frequency_indentation`); ã follows the
@@ -415,7 +415,7 @@ def solve_high_frequency(params: DimensionlessParameters, protocol: Protocol,
 
     References
     ----------
-    MODEL.md §4.1 (the model), §3 (the hazard of a state with ã² − δ̃ ≤ 0).
+    docs/model.md §4.1 (the model), §3 (the hazard of a state with ã² − δ̃ ≤ 0).
     """
     if method not in HIGH_FREQUENCY_METHODS:
         raise ValueError(f"method = {method!r}: must be one of {HIGH_FREQUENCY_METHODS}")
@@ -595,9 +595,9 @@ def mean_indentation_from_history(time, position, vibration: Vibration, protocol
 
 # ============================================================================ 2. linear resonance
 def contact_stiffness_flat_punch(abar):
-    """Flat-punch approximation of the contact stiffness, k̃_c ≈ (3/2) ā [-] (MODEL.md §4.2).
+    """Flat-punch approximation of the contact stiffness, k̃_c ≈ (3/2) ā [-] (docs/model.md §4.2).
 
-    dF/dδ of a flat punch of radius a is 2 E* a; in the units of MODEL.md §2
+    dF/dδ of a flat punch of radius a is 2 E* a; in the units of docs/model.md §2
     (k̃ = k / ((4/3) E* a_r)) that is (3/2) ā. The large-ā limit of
     :func:`vibrosweep.physics.jkr_contact_stiffness`.
 
@@ -614,11 +614,11 @@ def contact_stiffness(abar, flat_punch: bool = False):
 
 
 def resonance_frequency(abar, k: float, flat_punch: bool = False):
-    """Linear contact resonance f̃_nc = sqrt(k̃_c / k̃) [-] (MODEL.md §2, §4.2).
+    """Linear contact resonance f̃_nc = sqrt(k̃_c / k̃) [-] (docs/model.md §2, §4.2).
 
     The sphere of mass m on the contact stiffness k_c resonates at sqrt(k_c/m) =
     ω_n sqrt(k_c/k); in units of ω_n that is sqrt(k̃_c/k̃) (the spring k ≪ k_c is neglected,
-    as in MODEL.md). NaN on the JKR curve's branch ā ≤ ã* = (sqrt(6)/2)^(2/3), unstable under
+    as in docs/model.md). NaN on the JKR curve's branch ā ≤ ã* = (sqrt(6)/2)^(2/3), unstable under
     force control (there k̃_c < 0, and below ã ≈ 0.55 the formula turns positive again without
     describing an equilibrium), and wherever k̃_c ≤ 0.
 
@@ -635,7 +635,7 @@ def resonance_frequency(abar, k: float, flat_punch: bool = False):
 def indentation_amplitude_ratio(frequency, abar, k: float, zeta: float,
                                 flat_punch: bool = False):
     """Linear indentation amplitude |δ_A / X_b| of the oscillator on the contact stiffness
-    [-] (MODEL.md §4.2)::
+    [-] (docs/model.md §4.2)::
 
         |δ_A/X_b| = q² / sqrt((1 − q²)² + (2 ζ_c q)²),   q = f̃/f̃_nc,   ζ_c = ζ/f̃_nc.
 
@@ -659,7 +659,7 @@ def indentation_amplitude_ratio_with_spring(frequency, abar, k: float, zeta: flo
 
         |δ_A/X_b| = |1 − f̃² + 2iζ f̃| / |1 + κ − f̃² + 2iζ f̃|,   κ = k̃_c/k̃ = (3/2) ā / k̃.
 
-    Not a formula of MODEL.md: the linearisation of its equation of motion (§3) about the
+    Not a formula of docs/model.md: the linearisation of its equation of motion (§3) about the
     rest state when the crack does not move within a period (ã_A/ā ≪ 1, true once f̃ ≫ ṽ0),
     so that the contact is a flat punch of stiffness ∂F̃_c/∂δ̃ = −(3/2) ā. The sphere sits
     between the spring (top fixed) and the vibrating contact, x̃'' + 2ζ x̃' + x̃ =
@@ -699,7 +699,7 @@ def shui_mean_force(abar, amplitude: float, frequency: float, k: float, zeta: fl
 
         F̄(ā) = −ā³ + sqrt(6 ā³) + (3/2) f̃² X̃_b ā / sqrt((3ā/(2k̃) − f̃²)² + (2 ζ f̃)²)
 
-    (MODEL.md §4.3, in the units of §2). The first two terms are the quasi-static JKR curve;
+    (docs/model.md §4.3, in the units of §2). The first two terms are the quasi-static JKR curve;
     the last, :func:`shui_vibration_term`, the mean adhesive force a linear oscillator on the
     flat-punch contact stiffness adds.
 
@@ -717,7 +717,7 @@ def shui_mean_force(abar, amplitude: float, frequency: float, k: float, zeta: fl
 def shui_pull_off(amplitude: float, frequency: float, k: float, zeta: float,
                   full_output: bool = False):
     """Pull-off of the Shui et al. (2020) approximation, max over ā of :func:`shui_mean_force`
-    [-] (MODEL.md §4.3). Without vibration it is the JKR value 3/2.
+    [-] (docs/model.md §4.3). Without vibration it is the JKR value 3/2.
 
     Search: F̄(ā) ≤ −ā³ + sqrt(6 ā³) + V_max (V_max = :func:`shui_large_amplitude_estimate`),
     so the maximum lies below ā_hi = max(3, (2 V_max + 3)^(1/3)) (there ā³ − sqrt(6 ā³) ≥ ā³/2);
@@ -766,7 +766,7 @@ def shui_pull_off(amplitude: float, frequency: float, k: float, zeta: float,
 
 
 def shui_large_amplitude_estimate(amplitude: float, frequency: float, k: float, zeta: float):
-    """Large-amplitude pull-off estimate of Shui et al. (2020), as MODEL.md §4.3 writes it [-]::
+    """Large-amplitude pull-off estimate of Shui et al. (2020), as docs/model.md §4.3 writes it [-]::
 
         F̄_po ≈ X̃_b k̃ f̃² sqrt(1 + (f̃/(2ζ))²).
 
@@ -791,7 +791,7 @@ def shui_large_amplitude_estimate(amplitude: float, frequency: float, k: float, 
 
 # ============================================================================ 4. reference curves
 def jkr_curve(radius, work_ratio: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """Quasi-static JKR curve at work ratio G (MODEL.md §4.4): (δ̃, F̃) at the radii ã [-].
+    """Quasi-static JKR curve at work ratio G (docs/model.md §4.4): (δ̃, F̃) at the radii ã [-].
 
     δ̃ = ã² − sqrt(8 ã G/3), F̃ = −ã³ + sqrt(6 ã³ G) (:mod:`vibrosweep.physics`); its maximum
     force is (3/2) G at ã = ã* G^(1/3).
@@ -801,7 +801,7 @@ def jkr_curve(radius, work_ratio: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def hertz_curve(radius) -> tuple[np.ndarray, np.ndarray]:
-    """Hertz curve, no adhesion (MODEL.md §4.4): (δ̃ = ã², F̃ = −ã³) at the radii ã [-]."""
+    """Hertz curve, no adhesion (docs/model.md §4.4): (δ̃ = ã², F̃ = −ã³) at the radii ã [-]."""
     radius = np.asarray(radius, dtype=float)
     return radius ** 2, hertz_force(radius)
 

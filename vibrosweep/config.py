@@ -26,7 +26,7 @@ a key of :data:`vibrosweep.parameters.PRESETS`; given keys override it), ``radiu
 ``natural_frequency_rad_per_s``, ``damping_ratio``, ``stiffness_N_per_m``, ``modulus_MPa``,
 ``work_of_adhesion_mJ_per_m2``, ``v0_um_per_s``, ``alpha``, ``preload_mN``, ``rate_um_per_s``;
 ``protocol.vibration_on_s``, ``unloading_start_s``, ``t_end_s``; ``grid.amplitude_um``,
-``grid.frequency_Hz``. It is converted once (MODEL.md §2): t̃ = ω_n t, X̃_b = X_b/δ_r,
+``grid.frequency_Hz``. It is converted once (docs/model.md §2): t̃ = ω_n t, X̃_b = X_b/δ_r,
 f̃ = 2π f/ω_n.
 
 Overrides (``--set section.key=value``, deeper for grid tables: ``grid.amplitude.num=5``) are

@@ -3,10 +3,10 @@
 A vibrating test's unloading curve — period-averaged spring reaction F̄_k against mean contact
 radius ā — is read as a JKR curve of *effective* properties::
 
-    F = −4 E*_eff a³ / (3R) + sqrt(8π Δγ_eff E*_eff a³)            (MODEL.md §5, step 1)
+    F = −4 E*_eff a³ / (3R) + sqrt(8π Δγ_eff E*_eff a³)            (docs/model.md §5, step 1)
 
 and the two-parameter least-squares fit gives E*_eff and Δγ_eff. In the model's dimensionless
-form (MODEL.md §2: ã = a/a_r, F̃ = F/(π R Δγ0)) the same curve is::
+form (docs/model.md §2: ã = a/a_r, F̃ = F/(π R Δγ0)) the same curve is::
 
     F̃ = −e ã³ + sqrt(6 e g ã³),     e = E*_eff/E*,   g = Δγ_eff/Δγ0
 
@@ -71,7 +71,7 @@ from scipy.interpolate import PchipInterpolator
 #: docstring for the measurement behind it.
 KINK_TIME = 50.0
 #: The same for measured tests [s] (≥ the 0.71 s of 50/ω_n on the rig, and ≥ the ~1 s the
-#: oscillation needs to settle at vibration onset, MODEL.md §3 hazard 4).
+#: oscillation needs to settle at vibration onset, docs/model.md §3 hazard 4).
 KINK_SECONDS = 1.0
 #: Camera / load-cell frame interval the model histories are resampled at [s] (10 fps).
 FRAME_INTERVAL_S = 0.1
@@ -183,7 +183,7 @@ def effective_jkr_fit(radius, force, sphere_radius: float) -> EffectiveFit:
     Parameters
     ----------
     radius : array  [m]   mean contact radius ā
-    force : array  [N]    period-averaged force F̄ (+ adhesive, MODEL.md §1)
+    force : array  [N]    period-averaged force F̄ (+ adhesive, docs/model.md §1)
     sphere_radius : float  [m]   R
 
     Returns E*_eff [Pa], Δγ_eff [J/m²] with 95 % intervals and the RMS residual [N].
@@ -195,7 +195,7 @@ def effective_jkr_fit(radius, force, sphere_radius: float) -> EffectiveFit:
 
 
 def effective_jkr_fit_dimensionless(radius, force) -> EffectiveFit:
-    """Two-parameter least-squares JKR fit in the model's units (MODEL.md §2).
+    """Two-parameter least-squares JKR fit in the model's units (docs/model.md §2).
 
     F̃ = −e ã³ + sqrt(6 e g ã³),   e = E*_eff/E*,  g = Δγ_eff/Δγ0
 
@@ -272,7 +272,7 @@ def _check_window(n: int, a, where: str) -> None:
 
 def fit_history(time, radius, force, unloading_start: float, interval: float,
                 kink: float = KINK_TIME) -> WindowFit:
-    """Effective JKR fit of one model history (dimensionless, MODEL.md §2).
+    """Effective JKR fit of one model history (dimensionless, docs/model.md §2).
 
     time [1/ω_n], radius ā [a_r], force F̄_k [π R Δγ0] (averaged histories); unloading_start
     t̃_u; interval: the frame interval [1/ω_n] of the resampling (:func:`uniform_samples`);

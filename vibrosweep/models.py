@@ -1,4 +1,4 @@
-"""What a sweep can compute at one grid point: the full model, its companion models (MODEL.md
+"""What a sweep can compute at one grid point: the full model, its companion models (docs/model.md
 §4) and the preload study, each with its output variables and one evaluation function.
 
 A run config picks them with ``[model] kind`` (one kind or a list, computed into one file)
@@ -174,7 +174,7 @@ def _linear_variables(physical):
              "linear contact resonance with the flat-punch stiffness"),
         _var("frequency_ratio", "f8", "1", "q = f / f_nc (JKR stiffness)"),
         _var("indentation_amplitude_ratio", "f8", "1",
-             "|delta_A / X_b| of the linear estimate (MODEL.md 4.2), JKR stiffness"),
+             "|delta_A / X_b| of the linear estimate (docs/model.md 4.2), JKR stiffness"),
         _var("indentation_amplitude_ratio_flat_punch", "f8", "1",
              "|delta_A / X_b| of the linear estimate, flat-punch stiffness"),
         _var("indentation_amplitude_ratio_with_spring", "f8", "1",
@@ -190,7 +190,7 @@ def _linear_variables(physical):
 
 def linear_values(frequency: float, abar: float, params: DimensionlessParameters,
                   scales: Scales | None = None) -> dict:
-    """The linear resonance estimate (MODEL.md §4.2) at mean radius ``abar`` and f̃."""
+    """The linear resonance estimate (docs/model.md §4.2) at mean radius ``abar`` and f̃."""
     companion = _companion()
     k, zeta = params.k, params.zeta
     f_nc = float(companion.resonance_frequency(abar, k))
@@ -243,7 +243,7 @@ def _preload_variables(physical):
         _var("resonance_frequency", "f8", "1",
              "linear contact resonance at the mean radius, JKR stiffness"),
         _var("linear_indentation_amplitude_ratio", "f8", "1",
-             "|delta_A / X_b| of the linear estimate (MODEL.md 4.2) at the mean radius"),
+             "|delta_A / X_b| of the linear estimate (docs/model.md 4.2) at the mean radius"),
         _var("linear_indentation_amplitude_ratio_with_spring", "f8", "1",
              "|delta_A / X_b| of the full model linearised at the mean radius (spring kept)"),
         _var("status", "i1", "1", "outcome of the run (see flag_meanings)"),
@@ -305,7 +305,7 @@ def model_specs(model: ModelOptions, study: StudyOptions, physical: bool) -> lis
                           "model at the preload")]
     table = {
         "full": ModelSpec("full", variables_for(physical), True, True, _evaluate_full,
-                          "full three-state model (MODEL.md 3)"),
+                          "full three-state model (docs/model.md 3)"),
         "high_frequency": ModelSpec("high_frequency", _pick(
             _HF_NAMES, physical,
             pull_off="pull-off of the high-frequency model: max of the period-averaged "
@@ -313,12 +313,12 @@ def model_specs(model: ModelOptions, study: StudyOptions, physical: bool) -> lis
             fbar_before_unload="period-averaged contact force over the last period before "
                                "unloading"),
             True, False, _evaluate_high_frequency,
-            "high-frequency model, imposed indentation (MODEL.md 4.1)"),
+            "high-frequency model, imposed indentation (docs/model.md 4.1)"),
         "shui2020": ModelSpec("shui2020", _shui_variables(physical), True, False,
                               _evaluate_shui, "force-controlled approximation of Shui et al. "
-                              "(2020) (MODEL.md 4.3)"),
+                              "(2020) (docs/model.md 4.3)"),
         "linear": ModelSpec("linear", _linear_variables(physical), False, False,
-                            _evaluate_linear, "linearised contact resonance (MODEL.md 4.2)"),
+                            _evaluate_linear, "linearised contact resonance (docs/model.md 4.2)"),
     }
     return [table[kind] for kind in model.kind]
 

@@ -1,10 +1,10 @@
 """Model parameters: the physical rig, its dimensionless form, the protocol and the vibration.
 
-Everything the solver sees is dimensionless (MODEL.md §2). The conversion from a physical rig
+Everything the solver sees is dimensionless (docs/model.md §2). The conversion from a physical rig
 is done once, here, by :func:`to_dimensionless`, which also returns the reference
 :class:`Scales` needed to turn results back into physical units.
 
-Reference scales (MODEL.md §2)::
+Reference scales (docs/model.md §2)::
 
     a_r = (3 π Δγ0 R² / (4 E*))^(1/3)      contact radius   [m]
     δ_r = a_r² / R                          indentation      [m]
@@ -30,7 +30,7 @@ JKR_PULL_OFF = 1.5
 
 @dataclass(frozen=True)
 class DimensionlessParameters:
-    """The dimensionless groups of the full model (MODEL.md §2–3).
+    """The dimensionless groups of the full model (docs/model.md §2–3).
 
     Parameters
     ----------
@@ -70,7 +70,7 @@ class DimensionlessParameters:
 
 @dataclass(frozen=True)
 class RigParameters:
-    """A physical rig in SI units (MODEL.md §1).
+    """A physical rig in SI units (docs/model.md §1).
 
     Parameters
     ----------
@@ -125,7 +125,7 @@ class RigParameters:
         return self.stiffness / self.natural_frequency ** 2
 
 
-#: The reference rig of MODEL.md §1 (effective modulus under vibration, 4.5 MPa).
+#: The reference rig of docs/model.md §1 (effective modulus under vibration, 4.5 MPa).
 REFERENCE_RIG = RigParameters(
     radius=51.5e-3,
     natural_frequency=70.4,
@@ -148,7 +148,7 @@ PRESETS = {"reference_rig": REFERENCE_RIG}
 
 @dataclass(frozen=True)
 class Scales:
-    """Reference scales of MODEL.md §2, to convert dimensionless results to SI.
+    """Reference scales of docs/model.md §2, to convert dimensionless results to SI.
 
     Attributes
     ----------
@@ -165,7 +165,7 @@ class Scales:
 
 
 def reference_scales(rig: RigParameters) -> Scales:
-    """Reference scales a_r, δ_r, F_r, 1/ω_n of a rig (MODEL.md §2)."""
+    """Reference scales a_r, δ_r, F_r, 1/ω_n of a rig (docs/model.md §2)."""
     a_r = (3.0 * math.pi * rig.work_of_adhesion * rig.radius ** 2 / (4.0 * rig.modulus)) ** (1 / 3)
     return Scales(radius=a_r, indentation=a_r ** 2 / rig.radius,
                   force=math.pi * rig.radius * rig.work_of_adhesion,
@@ -173,7 +173,7 @@ def reference_scales(rig: RigParameters) -> Scales:
 
 
 def to_dimensionless(rig: RigParameters) -> tuple[DimensionlessParameters, Scales]:
-    """Convert a physical rig to the dimensionless groups of MODEL.md §2.
+    """Convert a physical rig to the dimensionless groups of docs/model.md §2.
 
     Returns the parameters and the scales used, so results can be converted back.
     """
@@ -192,7 +192,7 @@ def to_dimensionless(rig: RigParameters) -> tuple[DimensionlessParameters, Scale
 
 @dataclass(frozen=True)
 class Protocol:
-    """The test protocol in dimensionless time t̃ = ω_n t (MODEL.md §3).
+    """The test protocol in dimensionless time t̃ = ω_n t (docs/model.md §3).
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
-"""Dimensionless physics of the vibroadhesion model (MODEL.md §3), as plain NumPy functions.
+"""Dimensionless physics of the vibroadhesion model (docs/model.md §3), as plain NumPy functions.
 
-Every quantity here is dimensionless (MODEL.md §2): radius ã = a/a_r, indentation δ̃ = δ/δ_r,
+Every quantity here is dimensionless (docs/model.md §2): radius ã = a/a_r, indentation δ̃ = δ/δ_r,
 force F̃ = F/(π R Δγ0), time t̃ = ω_n t. Forces are positive when adhesive (pulling the sphere
 into the substrate) and negative when compressive.
 
@@ -26,7 +26,7 @@ JKR_PULL_OFF_RADIUS = (np.sqrt(6.0) / 2.0) ** (2.0 / 3.0)
 def work_of_adhesion_ratio(radius, indentation):
     """Work of adhesion that JKR needs at (ã, δ̃), G = Δγ_eff/Δγ0 [-].
 
-    G = 3/(8 ã) · (ã² − δ̃)²   (MODEL.md §3). The physical branch has ã² − δ̃ > 0.
+    G = 3/(8 ã) · (ã² − δ̃)²   (docs/model.md §3). The physical branch has ã² − δ̃ > 0.
     """
     radius = np.asarray(radius, dtype=float)
     return 3.0 / (8.0 * radius) * (radius ** 2 - indentation) ** 2
@@ -47,7 +47,7 @@ def jkr_force(radius, work_ratio=1.0):
 def jkr_indentation(radius, work_ratio=1.0):
     """Indentation on the JKR curve at work ratio G: δ̃ = ã² − sqrt(8 ã G / 3) [-].
 
-    With G = 1 this is MODEL.md's δ̃0 = ã² − (2/3) sqrt(6 ã).
+    With G = 1 this is docs/model.md's δ̃0 = ã² − (2/3) sqrt(6 ã).
     """
     radius = np.asarray(radius, dtype=float)
     return radius ** 2 - np.sqrt(8.0 * radius * work_ratio / 3.0)
@@ -64,7 +64,7 @@ def jkr_contact_stiffness(radius):
     On G = 1, F̃ = −ã³ + sqrt(6) ã^(3/2) and δ̃ = ã² − sqrt(8/3) ã^(1/2), so
     k̃_c = −(dF̃/dã)/(dδ̃/dã) = (3ã² − (3/2) sqrt(6) ã^(1/2)) / (2ã − sqrt(2/3) ã^(−1/2)).
     Positive (a restoring stiffness) on the stable branch ã > ã*; for large ã it tends to the
-    flat-punch value (3/2) ã of MODEL.md §4.2.
+    flat-punch value (3/2) ã of docs/model.md §4.2.
     """
     a = np.asarray(radius, dtype=float)
     dF = -3.0 * a ** 2 + 1.5 * np.sqrt(6.0) * np.sqrt(a)
@@ -76,7 +76,7 @@ def gent_schultz_rate(work_ratio: float, v0: float, inv_alpha: float) -> float:
     """Rate of change of the contact radius from the Gent–Schultz law, dã/dt̃ [-], at one G.
 
     The effective work of adhesion is Δγ_eff = Δγ0 (1 + |v/ṽ0|^α) for an opening crack and
-    Δγ0 / (1 + |v/ṽ0|^α) for a closing one, with crack speed v = −dã/dt̃ (MODEL.md §3).
+    Δγ0 / (1 + |v/ṽ0|^α) for a closing one, with crack speed v = −dã/dt̃ (docs/model.md §3).
     Solved for the speed, with G = Δγ_eff/Δγ0::
 
         dã/dt̃ = −ṽ0 (G − 1)^(1/α)     if G > 1   (crack opens, contact shrinks)
@@ -97,7 +97,7 @@ def gent_schultz_rate(work_ratio: float, v0: float, inv_alpha: float) -> float:
     References
     ----------
     A. N. Gent, J. Schultz, "Effect of wetting liquids on the strength of adhesion of
-    viscoelastic material", J. Adhesion 3 (1972) 281–294; MODEL.md §3.
+    viscoelastic material", J. Adhesion 3 (1972) 281–294; docs/model.md §3.
     """
     if work_ratio > 1.0:
         return -v0 * (work_ratio - 1.0) ** inv_alpha
@@ -164,7 +164,7 @@ def equilibrium_radius(force: float) -> float:
 
 @dataclass(frozen=True)
 class InitialState:
-    """Rest on the quasi-static JKR curve at the preload (MODEL.md §3).
+    """Rest on the quasi-static JKR curve at the preload (docs/model.md §3).
 
     Attributes
     ----------
@@ -213,7 +213,7 @@ def spring_reaction(x, spring_top, k):
 
 def full_model_rhs(t: float, y, params: DimensionlessParameters, vibration: Vibration,
                    protocol: Protocol, spring_top0: float) -> np.ndarray:
-    """Right-hand side of the full three-state model, d(x̃, x̃', ã)/dt̃ (MODEL.md §3).
+    """Right-hand side of the full three-state model, d(x̃, x̃', ã)/dt̃ (docs/model.md §3).
 
     x̃'' + 2ζ x̃' + (x̃ − x̃_k) = (F̃_c − 4/3)/k̃ and the Gent–Schultz law for ã'.
     Plain Python, for reference and for scipy; the solver uses the compiled twin.

@@ -671,7 +671,7 @@ def enhancement_map(result: ResultData, variable: str = "enhancement"):
     small grids). The cells are the only representation of the values (no interpolated contours,
     which on a coarse grid disagree with the cells).
 
-    The resonance is the locus f = f_nc(ā) with f_nc = sqrt(k_c(ā)/k) (MODEL.md §4.2) and ā the
+    The resonance is the locus f = f_nc(ā) with f_nc = sqrt(k_c(ā)/k) (docs/model.md §4.2) and ā the
     point's ``abar_before_unload`` (the contact stiffened by the vibration): along each
     amplitude, the frequency where f − f_nc(ā) changes sign (linear interpolation between the
     grid points), marked and joined across amplitudes; plus the resonance at the preload
@@ -1148,7 +1148,7 @@ def preload_resonance_figure(result: ResultData):
     """Resonance curves of a preload study: the steady indentation amplitude δ̃_A/X̃_b (top)
     and contact-radius amplitude ã_A/ā (bottom, log) vs frequency, one curve per amplitude,
     with the small-amplitude limit (the full model linearised with its spring kept, at the
-    rest radius, solid black; at each point's mean radius, thin dashes), MODEL.md §4.2's
+    rest radius, solid black; at each point's mean radius, thin dashes), docs/model.md §4.2's
     linear estimate (dotted) and the linear contact resonance at the preload radius. Points that did not
     settle onto a periodic state (status time_limit: e.g. a slowly modulated oscillation
     near the resonance) or detached are left out and counted in the title."""
@@ -1190,7 +1190,7 @@ def preload_resonance_figure(result: ResultData):
              color="0.15", lw=1.0, label="linear, spring kept, at the rest radius (X → 0)")
     top.plot(result.frequency_to_axis(dense),
              companion.indentation_amplitude_ratio(dense, a0, k, zeta), ":", color="0.15",
-             lw=1.0, label="linear estimate of MODEL.md 4.2, at the rest radius")
+             lw=1.0, label="linear estimate of docs/model.md 4.2, at the rest radius")
     top.plot([], [], "--", lw=0.8, color="0.3", label="linear, spring kept, at each point's ā")
     if math.isfinite(f_nc):
         for ax in (top, bottom):

@@ -16,7 +16,7 @@ against dopri5 at rtol/100.
 The test suite (``tests/stress/test_numerical_stability.py``) and ``scripts/stress.py`` both
 use this module, so that they check the same contract. It sits above the solvers and
 :mod:`vibrosweep.output`; nothing in the library imports it. All values are dimensionless
-(MODEL.md §2) unless marked [s].
+(docs/model.md §2) unless marked [s].
 """
 from __future__ import annotations
 

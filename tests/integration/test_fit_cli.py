@@ -86,7 +86,7 @@ def test_noise_free_data_recover_the_parameters_to_high_precision(shipped):
 
 
 def test_the_two_step_method_is_biased_by_the_slowest_tests_crack_speed(shipped):
-    """MODEL.md §5 to the letter (E*_0, Δγ0 from step 1): the slowest test is not
+    """docs/model.md §5 to the letter (E*_0, Δγ0 from step 1): the slowest test is not
     quasi-static, so step 1 overestimates Δγ0 and v0, α follow; the joint fit does not."""
     m = synthesise_campaign(shipped, shipped.synth, CACHE)
     two = fit_campaign(inputs(shipped, m), shipped.radius, pixel_size=shipped.pixel_size,

@@ -9,7 +9,7 @@ Three parts:
   the contract of a sweep point (:func:`vibrosweep.stress_contract.violations`, which
   ``scripts/stress.py`` uses too, so that the suite and the script check the same thing); a
   larger version is marked ``slow``;
-* the hazards of MODEL.md §3 as named regression cases, each solved by every method;
+* the hazards of docs/model.md §3 as named regression cases, each solved by every method;
 * bitwise independence of the results from the number of workers and the chunking, through
   the real CLI and its HDF5 file.
 
@@ -155,7 +155,7 @@ RIG_160UM_200HZ = Vibration(160e-6 / RIG_SCALES.indentation,
 
 #: name -> (params, protocol, vibration, the status every method must give)
 HAZARDS = {
-    # MODEL.md §3: G → 0 in the closing phase of each cycle (stiff, domain-limited steps)
+    # docs/model.md §3: G → 0 in the closing phase of each cycle (stiff, domain-limited steps)
     "G->0 closing phase": (STUDY, FAST, Vibration(8.0, 16.62), Status.DETACHED),
     # large X̃_b: contact lost at vibration onset, a result, not a crash
     "detachment at onset": (STUDY, FAST, Vibration(30.0, 16.62), Status.DETACHED_AT_ONSET),

@@ -1,4 +1,4 @@
-"""Companion models (MODEL.md §4) against closed forms, limits and the full model.
+"""Companion models (docs/model.md §4) against closed forms, limits and the full model.
 
 The high-frequency model is checked against the quasi-static JKR limit (no vibration, slow
 unloading: pull-off → 3/2 with the Gent–Schultz scaling |r̃|^α), LSODA against Radau, and
@@ -146,7 +146,7 @@ def test_high_frequency_rhs_is_the_gent_schultz_law_and_nan_outside_the_domain()
         expect = ph.crack_growth_rate(ph.work_of_adhesion_ratio(a, d), STUDY.v0, STUDY.alpha)
         assert cm.high_frequency_rhs(t, [a], STUDY, vib, PROTOCOL, delta0)[0] == pytest.approx(
             float(expect), rel=1e-13)
-    # the indentation of MODEL.md §4.1 at a few times
+    # the indentation of docs/model.md §4.1 at a few times
     assert cm.high_frequency_indentation(4.0, STUDY, vib, PROTOCOL, delta0) == delta0
     assert cm.high_frequency_indentation(25.0, STUDY, vib, PROTOCOL, delta0) == pytest.approx(
         delta0 + STUDY.rate * 5.0 + 2.0 * math.sin(30.0 * 20.0), rel=1e-14)
@@ -266,7 +266,7 @@ def test_high_frequency_model_converges_to_the_full_model():
     f̃ = 30, 60, 120 — a factor 4.4 and 4.9 per doubling, the 1/f̃² of the sphere's residual
     oscillation. Asserted: monotone, at least a factor 3 per doubling, below 3e-3 at 120.
 
-    The model as MODEL.md §4.1 writes it (mean indentation moved at r̃, as if the spring were
+    The model as docs/model.md §4.1 writes it (mean indentation moved at r̃, as if the spring were
     rigid) unloads about 40× faster in force and is printed for the record: 21.26 at every
     f̃ against the full model's 7.7–7.8 — it converges in f̃, to a different (displacement-
     controlled) test.

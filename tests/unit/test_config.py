@@ -152,7 +152,7 @@ def test_resolved_has_every_default(tmp_path):
 
 
 def independent_reference_rig():
-    """MODEL.md §2 scales of the reference rig, computed here from the formulas."""
+    """docs/model.md §2 scales of the reference rig, computed here from the formulas."""
     R, E, dg, k, wn = 51.5e-3, 4.5e6, 236e-3, 320.0, 70.4
     a_r = (3 * math.pi * dg * R ** 2 / (4 * E)) ** (1 / 3)
     delta_r = a_r ** 2 / R

@@ -53,7 +53,7 @@ def test_exact_dimensionless_curve_recovered_to_1e_6():
 
 def test_dimensionless_and_si_forms_agree():
     """The SI fit of a curve and the dimensionless fit of the same curve in a_r and π R Δγ0
-    (MODEL.md §2) give E*_eff/E* and Δγ_eff/Δγ0 alike (1e-9)."""
+    (docs/model.md §2) give E*_eff/E* and Δγ_eff/Δγ0 alike (1e-9)."""
     e_star, g0 = 4.5e6, 0.236
     a_r = (3 * math.pi * g0 * R ** 2 / (4 * e_star)) ** (1 / 3)
     t, a, f, _ = jkr_record(modulus=5.1e6, gamma=0.9)

@@ -38,7 +38,7 @@ def test_effective_work_of_adhesion_inverts_the_jkr_force(a, g, e):
 
 @given(a=st.floats(0.5, 4.0), d=st.floats(-3.0, 3.0))
 def test_effective_work_of_adhesion_is_the_models_G(a, d):
-    """MODEL.md §5's Δγ_eff from (a, F_c) is G Δγ0 of §3 in physical units."""
+    """docs/model.md §5's Δγ_eff from (a, F_c) is G Δγ0 of §3 in physical units."""
     from vibrosweep.parameters import REFERENCE_RIG, reference_scales
     if a * a - d <= 0:
         return
@@ -418,7 +418,7 @@ def test_hdf5_groups_and_units_attributes(tmp_path):
 # ------------------------------------------------------------------------- synth pieces
 @pytest.mark.parametrize("zeta", [0.0317, 1.0, 2.5])
 def test_free_ringing_after_detachment_solves_the_oscillator(zeta):
-    """The load cell after detachment against scipy's integrator of MODEL.md §3 with F_c = 0."""
+    """The load cell after detachment against scipy's integrator of docs/model.md §3 with F_c = 0."""
     from dataclasses import replace as _replace
 
     from scipy.integrate import solve_ivp

@@ -1,4 +1,4 @@
-"""Each hazard of MODEL.md §3 has a defined outcome: a status, never a crash or a silent NaN."""
+"""Each hazard of docs/model.md §3 has a defined outcome: a status, never a crash or a silent NaN."""
 import math
 
 import numpy as np

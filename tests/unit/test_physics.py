@@ -1,5 +1,5 @@
 """Physics core against closed forms: JKR identities, the Gent–Schultz inverse, the initial
-equilibrium and the physical → dimensionless conversion (MODEL.md §2–3)."""
+equilibrium and the physical → dimensionless conversion (docs/model.md §2–3)."""
 import math
 
 import numpy as np
@@ -130,7 +130,7 @@ def test_contact_stiffness_matches_a_finite_difference_and_the_flat_punch_limit(
 
 def test_reference_rig_converts_to_the_study_groups():
     params, s = to_dimensionless(REFERENCE_RIG)
-    # independent computation from MODEL.md §2
+    # independent computation from docs/model.md §2
     R, dg, E, k, wn = 51.5e-3, 0.236, 4.5e6, 320.0, 70.4
     a_r = (3 * math.pi * dg * R ** 2 / (4 * E)) ** (1 / 3)
     d_r = a_r ** 2 / R
@@ -139,7 +139,7 @@ def test_reference_rig_converts_to_the_study_groups():
     assert params.v0 == pytest.approx(44.5e-6 / (wn * a_r), rel=1e-13)
     assert params.rate == pytest.approx(-5e-6 / (wn * d_r), rel=1e-13)
     assert params.preload == pytest.approx(-0.25 / (math.pi * R * dg), rel=1e-13)
-    # the study values of MODEL.md are these, rounded
+    # the study values of docs/model.md are these, rounded
     assert params.k == pytest.approx(0.0774, rel=1e-3)
     assert params.v0 == pytest.approx(9.168e-4, rel=1e-3)
     assert params.preload == pytest.approx(-6.547, rel=1e-3)

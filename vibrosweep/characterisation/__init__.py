@@ -1,5 +1,5 @@
 """Characterisation: calibrate Gent–Schultz and quasi-static JKR from a rig's unloading tests
-(MODEL.md §5), and synthesise such tests from the model.
+(docs/model.md §5), and synthesise such tests from the model.
 
 The layers, as in the rest of the package: :mod:`.fit` is pure numerics on arrays;
 :mod:`.campaign` reads and checks campaign and data files; :mod:`.synth` solves the model and
@@ -30,7 +30,7 @@ def fit_inputs(data) -> list[TestInput]:
 
 def calibrate(campaign: Campaign, data=None, *, settings: FitSettings | None = None) -> FitResult:
     """Read a campaign's data (unless ``data``, a list of :class:`TestData`, is given) and fit
-    it (MODEL.md §5; the steps are described in :mod:`vibrosweep.characterisation.fit`).
+    it (docs/model.md §5; the steps are described in :mod:`vibrosweep.characterisation.fit`).
 
     Raises CampaignError for bad files or data that admit no fit (the message names the
     campaign file and the test), FitError when the fit does not converge.

@@ -32,7 +32,7 @@ The schema (every key is listed with its unit and default in ``docs/fit.md``)::
     # columns, units, force_sign: override [data] key by key (a column name "" drops the
     # optional displacement or test_id column for this test)
 
-Forces are converted to the model's convention (MODEL.md §1): the contact force F_c positive
+Forces are converted to the model's convention (docs/model.md §1): the contact force F_c positive
 when adhesive. A load cell that reads compression as positive gives P = −F_c.
 """
 from __future__ import annotations
@@ -269,7 +269,7 @@ FIT_METHODS = ("joint", "two_step")
 class SynthSettings:
     """The ``[synth]`` section: the rig and the instruments of a synthetic campaign.
 
-    The rig is the preset (MODEL.md §1) with the campaign's sphere radius and the keys given
+    The rig is the preset (docs/model.md §1) with the campaign's sphere radius and the keys given
     here; ``modulus`` is the quasi-static (relaxed) modulus E*_0, default 2.8 MPa.
 
     Attributes (SI units)
@@ -525,7 +525,7 @@ class TestData:
     spec : TestSpec
     time : ndarray  [s]             strictly increasing, uniform within :data:`FRAME_JITTER`
     radius : ndarray  [m]           contact radius a ≥ 0 (0: no contact)
-    force : ndarray  [N]            F_c, positive when adhesive (MODEL.md §1)
+    force : ndarray  [N]            F_c, positive when adhesive (docs/model.md §1)
     displacement : ndarray or None  [m]   stage displacement, as recorded
     source : str                    the data file (and group), for messages
     """

@@ -1,7 +1,7 @@
-"""Calibrating Gent–Schultz and quasi-static JKR from unloading tests (MODEL.md §5).
+"""Calibrating Gent–Schultz and quasi-static JKR from unloading tests (docs/model.md §5).
 
 Pure numerics on arrays in SI units (no files, no printing). Forces are F_c, positive when
-adhesive (MODEL.md §1). The steps, each a function here:
+adhesive (docs/model.md §1). The steps, each a function here:
 
 1. :func:`fit_jkr` — quasi-static JKR fit of the slowest test's unloading branch (its frames
    from the first in contact to the force maximum, the pull-off) for E*_0 and Δγ0::
@@ -31,7 +31,7 @@ adhesive (MODEL.md §1). The steps, each a function here:
    needs a curvature correction above 10 %: the start of unloading and the run-up to
    detachment. Kept speeds are corrected for the cubic term of a(t) (an accelerating crack
    looks faster than it is by ~0.1–0.5 % in 5–13-frame windows). Δγ_eff per sample from
-   MODEL.md §5::
+   docs/model.md §5::
 
        F_H = 4 E*_0 a³/(3R),    Δγ_eff = (F_H + F_c)² / (6π R F_H)
 
@@ -44,7 +44,7 @@ adhesive (MODEL.md §1). The steps, each a function here:
    v0 and α over all opening samples, starting from step 1: the slowest test is not
    quasi-static (at 0.1–1 µm/s its crack runs at ~0.05–1 µm/s, so Δγ_eff exceeds Δγ0 by
    (v/v0)^α ≈ 3–10 %), and holding step 1's values would bias every parameter. Method
-   ``"two_step"`` holds E*_0 and Δγ0 at step 1's values (MODEL.md §5 to the letter).
+   ``"two_step"`` holds E*_0 and Δγ0 at step 1's values (docs/model.md §5 to the letter).
    Parameters the campaign gives are held fixed.
 
 Uncertainty: 95 % intervals from the covariance of the M-estimator (sandwich, so that the
@@ -108,7 +108,7 @@ def jkr_force(radius, modulus, work_of_adhesion, sphere_radius):
 
 
 def effective_work_of_adhesion(radius, force, modulus, sphere_radius):
-    """Δγ_eff = (F_H + F_c)² / (6π R F_H) [J/m²] (MODEL.md §5), the work of adhesion JKR needs
+    """Δγ_eff = (F_H + F_c)² / (6π R F_H) [J/m²] (docs/model.md §5), the work of adhesion JKR needs
     at contact radius a [m] under the contact force F_c [N] (+ adhesive)."""
     fh = hertz_force(radius, modulus, sphere_radius)
     return (fh + np.asarray(force, dtype=float)) ** 2 / (6.0 * math.pi * sphere_radius * fh)

@@ -203,7 +203,7 @@ def _short(x: float, digits: int) -> float:
 
 
 def reference_run_sections() -> dict:
-    """The reference rig's run config (MODEL.md §1): preset rig, 60 s vibration dwell, the
+    """The reference rig's run config (docs/model.md §1): preset rig, 60 s vibration dwell, the
     experiment's 7 amplitudes × 3 frequencies."""
     return {"parameters": {"units": "physical", "preset": "reference_rig"},
             "protocol": {"vibration_on_s": 0.0, "unloading_start_s": 60.0},
@@ -249,7 +249,7 @@ def run_config_text(result: FitResult, campaign: Campaign, template: dict | None
               f"{modulus_source}: a test without vibration measures only the quasi-static "
               f"E*_0 = {e0.value / 1e6:.4g} MPa (see docs/fit.md).",
               "# Rig, protocol and grid: " + (template_source or "the reference rig "
-                                               "(MODEL.md section 1)") + ".", ""]
+                                               "(docs/model.md section 1)") + ".", ""]
     order = ["parameters", "protocol", "grid", "solver", "output"]
     for section in order:
         if section not in sections:

@@ -1,6 +1,6 @@
-"""Synthetic characterisation tests from the model itself (MODEL.md §3 and §5).
+"""Synthetic characterisation tests from the model itself (docs/model.md §3 and §5).
 
-A test is the full model without vibration: the rig of MODEL.md §1 with the quasi-static
+A test is the full model without vibration: the rig of docs/model.md §1 with the quasi-static
 (relaxed) modulus E*_0 (the dwell at the preload relaxes the substrate), at rest on the JKR curve
 at the preload, then the spring's upper end moves up at the test's rate until the sphere
 detaches. Two stages, so that noise can be drawn many times from one solve:
@@ -12,8 +12,8 @@ detaches. Two stages, so that noise can be drawn many times from one solve:
    camera's radius with edge jitter and pixel quantisation, the load cell with Gaussian noise
    and its resolution.
 
-The load cell reads the spring reaction F_k = k (x − x_k) (MODEL.md §3), not the contact
-force F_c that MODEL.md §5 puts into the JKR relations. They differ by the sphere's inertia and
+The load cell reads the spring reaction F_k = k (x − x_k) (docs/model.md §3), not the contact
+force F_c that docs/model.md §5 puts into the JKR relations. They differ by the sphere's inertia and
 damping, m x'' + c x' (small against the rig's 1 mN resolution up to pull-off except in the
 ringing right after the fastest tests start; docs/measurements.md). The fit, like a lab,
 takes the load cell for F_c. After detachment the sphere rings freely on the spring
@@ -136,7 +136,7 @@ def free_ringing(test: ModelTest, t) -> np.ndarray:
     """Load-cell force [N] after detachment, at times t ≥ t_detach: the free sphere rings on
     the spring (F_c = 0) while the spring's top keeps moving at the rate r. With the load cell
     u = F_k = k (x − x_k) + (4/3) F_r (zero for the sphere hanging at rest), the equation of
-    motion (MODEL.md §3 with F_c = 0) is u'' + 2ζω u' + ω² u = −2ζω k r, solved exactly from u
+    motion (docs/model.md §3 with F_c = 0) is u'' + 2ζω u' + ω² u = −2ζω k r, solved exactly from u
     and u' = k (x' − r) at detachment.
     """
     rig = test.rig

@@ -354,13 +354,19 @@ def test_radii_in_pixels_where_mm_are_declared_are_caught(tmp_path):
     t, a, f = good_columns()
     write_csv(tmp_path / "a.csv", t, a / 2.74e-3, f)  # pixel counts, ~730
     with pytest.raises(CampaignError, match=r"largest contact radius 729.9\d* mm is implausible .*"
-                                            r"are the radii in px\?"):
+                                            r"plausible contact radius in µm \(0.7299 mm.*if they "
+                                            r"are pixel counts, set units.radius = 'px'"):
         read_one(campaign_for(tmp_path))
     # declared as px with the pixel size: fine
     c = campaign_for(tmp_path, 'units = { radius = "px" }\n', "pixel_size_um = 2.74\n")
     assert read_one(c).radius[0] == pytest.approx(2e-3)
     write_csv(tmp_path / "a.csv", t, a * 1e-3, f)  # metres declared as mm
-    with pytest.raises(CampaignError, match="are the radii in m or µm"):
+    with pytest.raises(CampaignError, match=r"plausible contact radius in m \(2 mm: "
+                                            r"units.radius = 'm'\)"):
+        read_one(campaign_for(tmp_path))
+    write_csv(tmp_path / "a.csv", t, a * 1e3, f)  # micrometres declared as mm: name µm
+    with pytest.raises(CampaignError, match=r"2000 mm is implausible .*plausible contact "
+                                            r"radius in µm \(2 mm: units.radius = 'um'\)"):
         read_one(campaign_for(tmp_path))
 
 

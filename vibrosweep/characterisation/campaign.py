@@ -646,6 +646,30 @@ def _read_hdf5(spec: TestSpec, source: str, names: dict) -> tuple[dict, list[int
     return columns, list(range(length or 0))
 
 
+def _likely_radius_unit(raw_max: float, unit: str, sphere_radius: float,
+                        pixel_size: float | None) -> str:
+    """What to tell a user whose largest radius ``raw_max`` (in the declared ``unit``) is
+    implausible: the units in which it would be a plausible contact radius for the sphere
+    (between PLAUSIBLE_RADIUS times R), named, or what to check."""
+    lo, hi = PLAUSIBLE_RADIUS
+    factors = {u: f for u, f in UNITS["radius"].items() if u not in ("µm", "px")}
+    if pixel_size:
+        factors["px"] = pixel_size
+    fits = [u for u, f in factors.items()
+            if u != unit and lo * sphere_radius <= raw_max * f <= hi * sphere_radius]
+    pixels = ("" if pixel_size or unit == "px" else
+              "; if they are pixel counts, set units.radius = 'px' and campaign.pixel_size_um")
+    if fits:
+        named = " or ".join(
+            f"{'µm' if u == 'um' else u} ({raw_max * factors[u] * 1e3:.4g} mm: units.radius = "
+            f"{u!r}{' with campaign.pixel_size_um' if u == 'px' else ''})" for u in fits)
+        return f"the values would be a plausible contact radius in {named}{pixels}"
+    if unit == "px":
+        return "is campaign.pixel_size_um right?"
+    return ("no unit of m, mm, µm makes it plausible: is this the radius column" + pixels
+            + "?")
+
+
 def read_test(spec: TestSpec, pixel_size: float | None = None,
               sphere_radius: float | None = None) -> TestData:
     """Read one test's data file, convert to SI and the model's force sign, and check it.
@@ -744,12 +768,7 @@ def read_test(spec: TestSpec, pixel_size: float | None = None,
         unit = layout.units["radius"]
         if not lo * sphere_radius <= largest <= hi * sphere_radius:
             raw_max = largest / factor["radius"]
-            if largest > hi * sphere_radius:
-                guess = ("are the radii in px? set units.radius = 'px' and "
-                         "campaign.pixel_size_um" if unit != "px" else
-                         "is campaign.pixel_size_um right?")
-            else:
-                guess = "are the radii in m or µm? set units.radius to the file's unit"
+            guess = _likely_radius_unit(raw_max, unit, sphere_radius, pixel_size)
             shown = (f"{raw_max:.6g} {unit}" + (f" = {largest * 1e3:.4g} mm" if unit != "mm"
                                                  else ""))
             raise _data_error(source, f"column {names['radius']!r}: largest contact radius "

@@ -231,13 +231,17 @@ class _Progress:
 
 
 def _kernel_cache_cold() -> bool:
-    """True when numba's cache of the compiled kernel is missing (the first run compiles)."""
+    """True when numba's cache of the compiled kernel is missing (the first run compiles):
+    its index files ``kernel.*.nbi`` are in the package's ``__pycache__``, or under
+    ``$NUMBA_CACHE_DIR`` when that is set (numba's own rule)."""
     from importlib.util import find_spec
     spec = find_spec("vibrosweep.kernel")
     if spec is None or not spec.origin:
         return False
-    cache = Path(spec.origin).parent / "__pycache__"
-    return not any(cache.glob("kernel.*.nbi"))
+    override = os.environ.get("NUMBA_CACHE_DIR")
+    if override:
+        return not any(Path(override).rglob("kernel.*.nbi"))
+    return not any((Path(spec.origin).parent / "__pycache__").glob("kernel.*.nbi"))
 
 
 def _run(cfg, output, overwrite, n_jobs, as_json, quiet):

@@ -214,3 +214,17 @@ def test_fit_quiet_keeps_stdout_for_data_and_stderr_empty(tmp_path):
     assert result.stderr == ""
     assert "parameters" in json.loads(result.stdout)  # stdout: the data, whole
     assert params.exists()
+
+
+def test_a_cold_solver_cache_is_announced_once(tmp_path, config):
+    """The first run compiles the kernel (seconds, silently before): it says so; the next
+    run, with the cache filled, does not."""
+    cfg = config([4.0], [25.0])
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba-cache")}
+    first = subprocess.run([str(VIBROSWEEP), "run", str(cfg), "-o", str(tmp_path / "a.h5"),
+                            "-j", "1"], capture_output=True, text=True, timeout=300, env=env)
+    assert first.returncode == 0, first.stderr
+    assert "compiling the solver (first run only" in first.stderr
+    again = subprocess.run([str(VIBROSWEEP), "run", str(cfg), "-o", str(tmp_path / "b.h5"),
+                            "-j", "1"], capture_output=True, text=True, timeout=300, env=env)
+    assert again.returncode == 0 and "compiling" not in again.stderr

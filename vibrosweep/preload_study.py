@@ -14,7 +14,8 @@ and reports ã_A/ā and δ̃_A/X̃_b, the quantities of the linearised estimate
 (:func:`vibrosweep.companion.indentation_amplitude_ratio`, MODEL.md §4.2), beside which they
 are plotted.
 
-Method (the same pieces as the dwell of :mod:`vibrosweep.solvers.envelope`):
+Method (the periodic-orbit tools of :mod:`vibrosweep.solvers.periodic`, as in the dwell of
+:mod:`vibrosweep.solvers.envelope`):
 
 1. :data:`N_START` periods at full resolution from rest (the brute-force kernel, which
    detects a contact lost at vibration onset);
@@ -45,7 +46,7 @@ import numpy as np
 from . import kernel as K
 from .parameters import DimensionlessParameters, Protocol, Vibration
 from .solvers.dopri5 import Workspace, run_kernel
-from .solvers.envelope import PeriodMap, _Scale
+from .solvers.periodic import PeriodMap, StateNorm, fixed_point
 from .solvers.result import HistoryOptions, SolverOptions
 from .status import Status
 
@@ -174,30 +175,20 @@ _STATUS_NOTE = {
 
 
 def _fixed_point(phi: PeriodMap, y_start, n: int, options, vibration):
-    """(Z, ρ, worth_retrying): Newton for Z = Φ(Z) from the state at period n.
+    """(Z, ρ, worth_retrying): the periodic state at period n, if the sphere is reaching it.
 
-    Z is None unless Newton converged to a stable orbit (ρ < 1) and the present state lies
-    within :data:`CAPTURE_RTOL` of it: there the linearisation holds, so the sphere converges
-    onto Z (as ρ^n) — it is the orbit reached from rest, not another one Newton found."""
-    z = y_start.copy()
-    mono = None
+    Z is None unless Newton (:func:`vibrosweep.solvers.periodic.fixed_point`, residual below
+    a hundredth of the requested tolerance) converged to a stable orbit (ρ < 1) and the
+    present state lies within :data:`CAPTURE_RTOL` of it: there the linearisation holds, so
+    the sphere converges onto Z (as ρ^n) — it is the orbit reached from rest, not another one
+    Newton found."""
     amp, freq = vibration.amplitude, vibration.frequency
-    tolerance = _Scale(options.rtol, options.atol, amp, freq)
-    capture = _Scale(CAPTURE_RTOL, CAPTURE_RTOL * options.atol / options.rtol, amp, freq)
-    for it in range(NEWTON_ITERATIONS):
-        code, y1, mono, _, _ = phi(z, n, replay=it > 0)
-        if code != K.OP_OK:
-            return None, math.nan, False
-        residual = y1 - z
-        if tolerance(residual, z) < 1e-2:
-            break
-        try:
-            z = z + np.linalg.solve(mono - np.eye(3), -residual)
-        except np.linalg.LinAlgError:
-            return None, math.nan, False
-    else:
-        return None, math.nan, True
-    rho = float(np.max(np.abs(np.linalg.eigvals(mono))))
+    tolerance = StateNorm(options.rtol, options.atol, amp, freq)
+    capture = StateNorm(CAPTURE_RTOL, CAPTURE_RTOL * options.atol / options.rtol, amp, freq)
+    fp = fixed_point(phi, y_start, n, tolerance, 1e-2, NEWTON_ITERATIONS)
+    if not fp.converged:
+        return None, math.nan, fp.outcome == "not_converged"
+    z, rho = fp.z, fp.multiplier
     if not rho < 1.0:
         return None, rho, True  # an unstable orbit is not where the sphere goes
     if capture(y_start - z, z) > 1.0:

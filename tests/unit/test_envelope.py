@@ -16,7 +16,7 @@ from vibrosweep.physics import initial_state
 from vibrosweep.solvers import (HistoryOptions, SolverOptions, contact_resonance, select_method,
                                 solve)
 from vibrosweep.solvers.dopri5 import Workspace
-from vibrosweep.solvers.envelope import PeriodMap
+from vibrosweep.solvers.periodic import PeriodMap
 from vibrosweep.status import Status
 
 STUDY = DimensionlessParameters(k=0.0774, zeta=0.0317, v0=9.168e-4, alpha=0.531,
@@ -148,7 +148,7 @@ from vibrosweep.parameters import DimensionlessParameters, Protocol, Vibration
 from vibrosweep.physics import initial_state
 from vibrosweep.solvers import SolverOptions, HistoryOptions
 from vibrosweep.solvers.dopri5 import Workspace
-from vibrosweep.solvers.envelope import PeriodMap
+from vibrosweep.solvers.periodic import PeriodMap
 p = DimensionlessParameters(k=0.0774, zeta=0.0317, v0=9.168e-4, alpha=0.531, preload=-6.547, rate=-0.1)
 ws = Workspace(p, Protocol(0.0, 1.0), Vibration(8.0, 16.62), SolverOptions(rtol=1e-6, atol=1e-9), HistoryOptions())
 phi = PeriodMap(ws, SolverOptions())

@@ -52,10 +52,9 @@ from .. import kernel as K
 from ..parameters import DimensionlessParameters, Protocol, Vibration
 from ..status import Status
 from .dopri5 import Workspace, result_from_workspace, run_kernel, solve_dopri5, wall_deadline
+from .periodic import PeriodMap, StateNorm, fixed_point
 from .result import HistoryOptions, PointResult, SolverOptions
 
-#: Loosest inner tolerance of the period map (looser requested tolerances apply elsewhere).
-PERIOD_MAP_MAX_RTOL = 1e-5
 #: Periods resolved after vibration onset before the dwell's fixed point is sought.
 N_ONSET = 30
 #: Dwells shorter than this many periods after the onset are simply integrated.
@@ -88,47 +87,6 @@ NEWTON_ITERATIONS = 6
 MAX_REDOS = 2
 
 
-class PeriodMap:
-    """Φ: the state one period later, with its monodromy matrix and period averages."""
-
-    def __init__(self, ws: Workspace, options: SolverOptions):
-        self.m = ws.m
-        # the period map is evaluated a few hundred times per run: it is cheap to keep it at
-        # least at rtol 1e-5, below which the macro-steps' Newton iterations converge reliably
-        self.opts = ws.opts.copy()
-        self.opts[K.O_RTOL] = min(options.rtol, PERIOD_MAP_MAX_RTOL)
-        self.opts[K.O_ATOL] = min(options.atol, PERIOD_MAP_MAX_RTOL * 1e-3)
-        self.period = ws.period
-        self.t_on = ws.m[K.M_TON]
-        self.stats = np.zeros(K.P_SIZE)
-        self.stats[K.P_H] = self.period / 50.0
-        self.y = np.empty(K.VARIATIONAL_SIZE)
-        self.steps = np.empty(4096)
-        self.evaluations = 0
-
-    def time(self, n: float) -> float:
-        return self.t_on + n * self.period
-
-    def __call__(self, y3, n: int, replay: bool = False):
-        """(code, Φ(y3), monodromy 3×3, mean ā, mean F̄_k) over period n → n + 1.
-
-        ``replay`` retakes the step sequence of the previous adaptive call (same n), which
-        makes Φ smooth in y3 for a Newton iteration; where those steps leave the domain from
-        this y3, the steps are chosen afresh."""
-        y = self.y
-        y[:3] = y3
-        y[3:5] = 0.0
-        y[5:] = (1, 0, 0, 0, 1, 0, 0, 0, 1)
-        code = K.one_period(y, self.time(n), self.time(n + 1), self.m, self.opts, self.stats,
-                            self.steps, replay)
-        self.evaluations += 1
-        if replay and code != K.OP_OK:
-            # y3 moved so far that the recorded steps leave the domain: choose steps afresh
-            return self(y3, n, replay=False)
-        return (code, y[:3].copy(), y[5:].reshape(3, 3).copy(), y[4] / self.period,
-                y[3] / self.period)
-
-
 def warm_up() -> None:
     """Compile (or load from numba's cache) the period-map kernel with one tiny evaluation."""
     from ..physics import initial_state
@@ -150,23 +108,6 @@ def _lagrange_weights(nodes, x):
             if j != k:
                 w[k] *= (x - nj) / (nk - nj)
     return w
-
-
-class _Scale:
-    """Weighted RMS norm of the physical states for the macro-step's error control.
-
-    The stroboscopic x̃' (and x̃) can pass through zero while the orbit is large, so they are
-    weighed against the size of the oscillation, max(|x̃|, |x̃'|/f̃, X̃_b) for x̃ and f̃ times
-    that for x̃'; ã against |ã|."""
-
-    def __init__(self, rtol, atol, amplitude, frequency):
-        self.rtol, self.atol = rtol, atol
-        self.amplitude, self.frequency = amplitude, frequency
-
-    def __call__(self, vec, ref):
-        size = max(abs(ref[0]), abs(ref[1]) / self.frequency, self.amplitude)
-        scale = self.atol + self.rtol * np.array([size, size * self.frequency, abs(ref[2])])
-        return float(np.sqrt(np.mean((vec / scale) ** 2)))
 
 
 def solve_envelope(params: DimensionlessParameters, protocol: Protocol, vibration: Vibration,
@@ -203,7 +144,7 @@ class _EnvelopeRun:
         self.t_on = protocol.vibration_on
         self.t_u = protocol.unloading_start
         self.t_end = self.ws.m[K.M_TEND]
-        self.scale = _Scale(MACRO_RTOL_FACTOR * options.rtol, MACRO_RTOL_FACTOR * options.atol,
+        self.scale = StateNorm(MACRO_RTOL_FACTOR * options.rtol, MACRO_RTOL_FACTOR * options.atol,
                             vibration.amplitude, vibration.frequency)
         self.resolved_time = 0.0
         self.skipped_periods = 0.0
@@ -306,21 +247,10 @@ class _EnvelopeRun:
         transient, decaying as ρ^n with ρ the largest multiplier modulus, is below a tenth of
         the macro tolerance by n_last. Otherwise (None, worth_retrying)."""
         y_start = self.ws.y[:3].copy()
-        z = y_start.copy()
-        for it in range(NEWTON_ITERATIONS + 2):
-            code, y1, mono, _, _ = self.phi(z, n, replay=it > 0)
-            if code != K.OP_OK:
-                return None, False
-            residual = y1 - z
-            if self.scale(residual, z) < 1e-3:
-                break
-            try:
-                z = z + np.linalg.solve(mono - np.eye(3), -residual)
-            except np.linalg.LinAlgError:
-                return None, False
-        else:
-            return None, True
-        rho = float(np.max(np.abs(np.linalg.eigvals(mono))))
+        fp = fixed_point(self.phi, y_start, n, self.scale, 1e-3, NEWTON_ITERATIONS + 2)
+        if not fp.converged:
+            return None, fp.outcome == "not_converged"
+        z, rho = fp.z, fp.multiplier
         if not rho < 1.0:
             return None, False
         distance = self.scale(y_start - z, z)

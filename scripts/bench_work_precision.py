@@ -9,7 +9,7 @@ What it measures, per scene (MODEL.md §3, full model):
     detachment); the full history goes to a side file <cache>.<scene>.npz and is what the
     errors are measured against when present, because on the rig scene linear interpolation of
     the decimated history alone is off by ~3e-6 in ā (printed), as large as the errors at 1e-8;
-  * ``dopri5`` and ``envelope`` at rtol 1e-5 … 1e-8 (atol = 1e-3 rtol), each the best wall time
+  * ``dopri5`` and ``envelope`` at rtol 1e-4 … 1e-9 (atol = 1e-3 rtol), each the best wall time
     of N repeats (N = 3, or 1 when a run takes more than 5 s), with ``error_estimate`` off so
     that a row is the cost of ONE solve at that rtol; compile/cache-load time excluded (every
     method is warmed up on a tiny scene first; that time is printed separately). When
@@ -45,11 +45,17 @@ Columns of the table:
                     relative to max |value| of the reference there
   est.err           package's pull_off_error / P (the rtol vs rtol/10 estimate), if available
   ill               package's ill_conditioned flag, if available
+  skip %            envelope: periods skipped / periods of the run (dwell and macro-steps)
+  stopped           envelope: the phase that stopped skipping early (PointResult.skipping_stopped:
+                    dwell, start-up, macro-steps, multiplier, tail; "fallback" when the whole run
+                    fell back to brute force), "-" when none did; the test is in the notes
+  est. s            wall s of the solve() with the error estimate (both solves)
 Then per scene: the envelope at rtol 1e-6 against the dopri5 row whose pull-off error is closest
 (log scale) to the envelope's, as a time ratio; and envelope vs scipy per unit simulated time.
 
 Run:  /work/venv/bin/python scripts/bench_work_precision.py [--quick] [--scenes a,b,c,d]
           [--cap 30] [--regenerate] [--ref-cache PATH] [--json PATH] [--no-estimate]
+          [--rtols 1e-4,...] [--methods dopri5,envelope] [--no-scipy]
 --quick: scenes a and c, rtol 1e-6 and 1e-8, cap 10 s. The full run takes ~15–25 minutes on
 first use (the rig reference is most of it), a few minutes less with the cache. Writes
 bench-cache/work_precision.json and, if matplotlib is importable, bench-cache/work_precision.png
@@ -84,7 +90,7 @@ DEFAULT_REF_CACHE = REPO / "bench-cache" / "work_precision_refs.json"
 DEFAULT_JSON = REPO / "bench-cache" / "work_precision.json"
 
 METHODS = ("dopri5", "envelope")
-RTOLS = (1e-5, 1e-6, 1e-7, 1e-8)
+RTOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
 QUICK_RTOLS = (1e-6, 1e-8)
 ENVELOPE_DEFAULT_RTOL = 1e-6
 SCIPY_RUNS = (("RK45", 1e-6), ("LSODA", 1e-6), ("Radau", 1e-6))
@@ -346,6 +352,9 @@ def bench_method(s, method, rtol, estimate):
             notes.extend(part.strip() for part in est_msg.split(";")[1:]
                          if "ill" in part or "rtol/10" in part)
     notes.append(f"N={len(walls)}")
+    stopped = getattr(r, "skipping_stopped", None)
+    if method == "envelope" and r.method.startswith("envelope(fallback"):
+        stopped = "fallback" + (f" ({stopped})" if stopped else "")
     return base_row(
         s, method, rtol, wall, walls=walls, rhs_evals=r.n_rhs, steps=r.n_steps,
         periods_resolved=r.periods_resolved, periods_skipped=r.periods_skipped,
@@ -356,6 +365,8 @@ def bench_method(s, method, rtol, estimate):
         est_rel=(po_err / abs(r.pull_off) if po_err is not None and math.isfinite(r.pull_off)
                  else None),
         ill_conditioned=ill, estimate_wall_s=est_wall, method_used=r.method,
+        skipping_stopped=stopped if method == "envelope" else None,
+        skip_fraction=(r.periods_skipped / s["periods"] if method == "envelope" else None),
         notes="; ".join(n for n in notes if n))
 
 
@@ -457,7 +468,8 @@ def bench_scipy(s, method, rtol, cap, ppp):
 # ---- output ----------------------------------------------------------------------------------
 HEADER = (f"{'scene':<14}| {'method':<12}| {'rtol':<6}| {'wall s':>9} | {'s/1000 per':>10} | "
           f"{'rhs evals':>10} | {'per resolv':>10} | {'rel.err P':>9} | {'err ā(t)':>8} | "
-          f"{'err F̄k(t)':>9} | {'est.err':>7} | {'ill':<5}| notes")
+          f"{'err F̄k(t)':>9} | {'est.err':>7} | {'ill':<5}| {'est. s':>7} | {'skip %':>6} | "
+          f"{'stopped':<11}| notes")
 
 
 def g(x, fmt):
@@ -469,10 +481,14 @@ def fmt_row(r):
     wall = ("~" if r.get("extrapolated") else "") + g(r["wall_s"], ".3g")
     per = ("~" if r.get("extrapolated") else "") + g(r["s_per_1000_periods"], ".3g")
     ill = "-" if r.get("ill_conditioned") is None else ("YES" if r["ill_conditioned"] else "no")
+    envelope = r.get("skip_fraction") is not None
+    skip = g(100 * r["skip_fraction"], ".1f") if envelope else ""
+    stopped = (r.get("skipping_stopped") or "-") if envelope else ""
     return (f"{r['scene']:<14}| {r['method']:<12}| {r['rtol']:<6.0e}| {wall:>9} | {per:>10} | "
             f"{r['rhs_evals']:>10} | {g(r['periods_resolved'], '.0f'):>10} | "
             f"{g(r['rel_error'], '+.1e'):>9} | {g(r['err_abar'], '.1e'):>8} | "
             f"{g(r['err_fbar'], '.1e'):>9} | {g(r.get('est_rel'), '.1e'):>7} | {ill:<5}| "
+            f"{g(r.get('estimate_wall_s'), '.3g'):>7} | {skip:>6} | {stopped:<11}| "
             f"{r['notes']}")
 
 
@@ -600,6 +616,8 @@ def main(argv=None):
     ap.add_argument("--rtols", default=None,
                     help="comma-separated tolerances, e.g. 1e-4,1e-5,1e-6 (default 1e-5..1e-8)")
     ap.add_argument("--no-scipy", action="store_true", help="skip the scipy baselines")
+    ap.add_argument("--methods", default=",".join(METHODS),
+                    help="comma-separated, from dopri5,envelope (default both)")
     ap.add_argument("--no-estimate", action="store_true",
                     help="skip the extra solve() with error_estimate for pull_off_error")
     a = ap.parse_args(argv)
@@ -625,7 +643,7 @@ def main(argv=None):
           f"error_estimate option: {HAS_ESTIMATE_OPTION}")
 
     log("warm-up on a tiny scene ...")
-    warm = warm_up(METHODS)
+    warm = warm_up(tuple(m for m in a.methods.split(",") if m))
     for m, w in warm.items():
         print(f"warm-up {m:<9}: first call {w['first_s']:.2f} s, second {w['second_s']:.3f} s "
               f"-> compile/cache load ~{w['compile_s']:.2f} s (excluded from all timings)")
@@ -671,8 +689,9 @@ def main(argv=None):
         rows.append(r)
         print(fmt_row(r), flush=True)
 
+    methods = tuple(m for m in a.methods.split(",") if m)
     for s in scenes:
-        for m in METHODS:
+        for m in methods:
             for rtol in rtols:
                 log(f"[{s['name']}] {m} rtol {rtol:.0e} ...")
                 emit(bench_method(s, m, rtol, estimate=not a.no_estimate))

@@ -16,6 +16,7 @@ from vibrosweep.physics import initial_state
 from vibrosweep.solvers import (HistoryOptions, SolverOptions, contact_resonance, select_method,
                                 solve)
 from vibrosweep.solvers.dopri5 import Workspace
+from vibrosweep.solvers.envelope import SKIPPING_STOPS
 from vibrosweep.solvers.periodic import PeriodMap
 from vibrosweep.status import Status
 
@@ -247,3 +248,76 @@ def test_a_second_solve_out_of_steps_leaves_the_estimate_missing(reference_cases
     assert res.status == Status.DETACHED and res.pull_off == first.pull_off
     assert math.isnan(res.pull_off_error) and not res.ill_conditioned
     assert "no error estimate" in res.message and "step_limit" in res.message
+
+
+# ---- cycle skipping at every tolerance (issue 18) ------------------------------------------------
+#: The benchmark scenes of scripts/bench_work_precision.py on the study parameters (r̃ = −0.1,
+#: t̃_on = 50, t̃_u = 100, X̃_b = 8) and their converged pull-offs: brute force at rtol 1e-10
+#: and 1e-11 agree to 5e-8 (the benchmark's reference ladder).
+SKIP_SCENES = {"study": (16.62, 20.58688418), "resonance": (10.0, None),
+               "high-frequency": (60.0, None)}
+
+
+@pytest.mark.parametrize("rtol", [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9])
+@pytest.mark.parametrize("scene", list(SKIP_SCENES))
+def test_cycle_skipping_skips_most_periods_at_every_tolerance(scene, rtol):
+    """Before: 0 of 9333 periods skipped at the resonance for rtol 1e-4 and 1e-5 (the period
+    map's monodromy at inner rtol 1e-5 had multipliers ~-1e3 instead of 0.41, so Newton
+    diverged), ~1 % on the high-frequency scene at 1e-5 (the step controller proposed 1.98
+    periods, below the 2-period floor) and at 1e-8 and 1e-9, and on the study at 1e-9 (the
+    start-up steps after the kink failed their error test on the kink's transient)."""
+    frequency, converged = SKIP_SCENES[scene]
+    protocol, vibration = Protocol(50.0, 100.0), Vibration(8.0, frequency)
+    res = solve(STUDY, protocol, vibration, SolverOptions(method="envelope", rtol=rtol,
+                                                          atol=rtol * 1e-3,
+                                                          error_estimate=False))
+    assert res.status == Status.DETACHED and res.method == "envelope", res.message
+    total = (res.t_detach - protocol.vibration_on) / vibration.period
+    # at least 90 % skipped, or the result says which phase stopped and on what test
+    if res.periods_skipped < 0.9 * total:
+        assert res.skipping_stopped in SKIPPING_STOPS and "skipping stopped in the" in \
+            res.message
+        assert res.periods_skipped >= 0.85 * total, res.message
+    else:
+        assert res.skipping_stopped == "", res.message
+    if converged is not None:
+        # the tail is resolved at rtol: the error is that of brute force at this rtol
+        # (measured: within 1.1x of dopri5's at 1e-4 ... 1e-6), well inside 100 rtol
+        assert res.pull_off == pytest.approx(converged, rel=max(100 * rtol, 2e-8))
+
+
+def test_the_solve_at_a_tenth_of_rtol_1e9_skips_too():
+    """The error estimate of a point at rtol 1e-9 solves at 1e-10. There the macro tolerance
+    (100 rtol = 1e-8) was below the period map's noise (~1e-8 relative: its step sequence
+    changes from node to node): the resonance scene's start-up failed at every anchor and
+    0.5 % of the periods were skipped (11 s instead of ~1 s). The macro tolerance has a floor
+    (MACRO_RTOL_MIN); the pull-off is that of brute force at 1e-10 (37.79653100, the
+    benchmark's reference ladder) to 1e-9."""
+    protocol, vibration = Protocol(50.0, 100.0), Vibration(8.0, 10.0)
+    res = solve(STUDY, protocol, vibration, SolverOptions(method="envelope", rtol=1e-10,
+                                                          atol=1e-13, error_estimate=False))
+    total = (res.t_detach - protocol.vibration_on) / vibration.period
+    assert res.periods_skipped >= 0.85 * total, res.message
+    assert res.pull_off == pytest.approx(37.796530997, rel=1e-9)
+
+
+def test_the_period_map_monodromy_is_right_at_loose_tolerances():
+    """At the contact resonance (f̃ = 10) the closing phase is stiff: with inner rtol 1e-5
+    the explicit steps sit at their stability limit, and the monodromy from the variational
+    equations had multipliers of -1e3 ... -1e4 (1e9 at 1e-4) against 0.4085 at rtol 1e-10.
+    The period map never runs looser than PERIOD_MAP_MAX_RTOL (1e-6), where it is right to
+    3e-4."""
+    vibration = Vibration(8.0, 10.0)
+    tight = SolverOptions(rtol=1e-10, atol=1e-13)
+    ws = Workspace(STUDY, Protocol(0.0, 1e6), vibration, tight, HistoryOptions())
+    from vibrosweep.solvers.dopri5 import run_kernel
+    assert run_kernel(ws, tight, math.inf, 30 * vibration.period) is None
+    y = ws.y[:3].copy()
+    reference = PeriodMap(ws, tight)
+    reference.opts[K.O_RTOL], reference.opts[K.O_ATOL] = 1e-10, 1e-13
+    mu_ref = np.sort(np.linalg.eigvals(reference(y, 30)[2]).real)
+    for rtol in (1e-3, 1e-4, 1e-5):
+        phi = PeriodMap(ws, SolverOptions(rtol=rtol, atol=rtol * 1e-3))
+        for _ in range(3):  # the step sequence changes from call to call
+            mu = np.sort(np.linalg.eigvals(phi(y, 30)[2]).real)
+            np.testing.assert_allclose(mu, mu_ref, atol=3e-3)

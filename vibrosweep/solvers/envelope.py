@@ -26,6 +26,11 @@ Phases of one run (each decision is counted in the result):
    quadratic through the last three nodes; the predictor–corrector difference is the local error
    estimate that sets H (as in variable-step BDF codes). An explicit macro-step would be
    unstable: the dominant multiplier is about −0.85, an envelope eigenvalue near −1.85/T̃.
+   The first two steps from the resolved anchor are backward-Euler start-up steps; their
+   error does not steer H. When they fail their error test even at two periods, the anchor
+   still carries the kink's transient: more periods are resolved and the start-up retried
+   (:data:`KINK_EXTENSIONS` times). Φ is evaluated at inner rtol ≤
+   :data:`~vibrosweep.solvers.periodic.PERIOD_MAP_MAX_RTOL`, where its monodromy is right.
 5. **Tail** — pull-off is a fold of the periodic orbit (a real multiplier → +1): once the
    largest real multiplier passes :data:`MU_SWITCH` (or, when it starts above that, once its
    gap to 1 has shrunk by :data:`FOLD_GAP_RATIO`), or Newton fails, everything to detachment
@@ -33,6 +38,12 @@ Phases of one run (each decision is counted in the result):
    as by the brute-force method. If that maximum lies at the very start of the tail, the switch
    came too late: the tail is redone from an earlier node (at most :data:`MAX_REDOS` times),
    then the whole run falls back to brute force.
+
+Where fewer than :data:`SKIP_TARGET` of the periods were skipped, or a phase could not skip
+(the dwell's fixed point not captured, the start-up failing, the tail's maximum at its start),
+the message says which phase stopped skipping and on what test, and ``skipping_stopped`` of the
+result names the phase (:data:`SKIPPING_STOPS`). Why skipping used to switch itself off at
+some tolerances, with the measurements: ``docs/methods-envelope.md``.
 
 Limits: the method assumes the pull-off maximum occurs in the fully resolved tail (true on
 every scene measured, ENVELOPE.md and ``scripts/bench_work_precision.py``); the macro-steps'
@@ -75,8 +86,11 @@ FOLD_GAP_RATIO = 0.5
 #: Macro-steps only follow stable orbits whose ringing multipliers (negative or complex: period
 #: doubling, slow ringing) lie inside this radius.
 MU_ABS_MAX = 0.998
-#: Macro-step error tolerance relative to the inner ``rtol``.
+#: Macro-step error tolerance relative to the inner ``rtol`` ...
 MACRO_RTOL_FACTOR = 100.0
+#: ... and its smallest value: the period map's noise floor (its adaptive step sequence
+#: changes from node to node) is ~1e-8 relative; below it the start-up fails at any step.
+MACRO_RTOL_MIN = 1e-7
 #: Macro-step, in periods, of the two start-up (backward-Euler) steps after the kink.
 H_START = 8
 #: Largest growth of the macro-step from one step to the next.
@@ -85,6 +99,12 @@ MAX_GROWTH = 3.0
 NEWTON_ITERATIONS = 6
 #: Tail restarts from an earlier node before falling back to brute force.
 MAX_REDOS = 2
+#: Phases that can stop skipping early (``PointResult.skipping_stopped``; "" when none did).
+SKIPPING_STOPS = ("dwell", "start-up", "macro-steps", "multiplier", "tail")
+#: Fewer skipped periods than this fraction of the run: the message says why.
+SKIP_TARGET = 0.9
+#: Times the start-up after the kink is retried from a later anchor (N_KINK · 2^j periods on).
+KINK_EXTENSIONS = 4
 
 
 def warm_up() -> None:
@@ -128,7 +148,9 @@ def solve_envelope(params: DimensionlessParameters, protocol: Protocol, vibratio
     if result is None:  # the method gave up: brute force within the same deadline, and say so
         res = solve_dopri5(params, protocol, vibration, options, history, deadline)
         return replace(res, method="envelope(fallback: dopri5)",
-                       wall_time=time.perf_counter() - wall0)
+                       wall_time=time.perf_counter() - wall0,
+                       message="; ".join([res.message] + run.notes),
+                       skipping_stopped=run.stopped)
     return result
 
 
@@ -144,8 +166,9 @@ class _EnvelopeRun:
         self.t_on = protocol.vibration_on
         self.t_u = protocol.unloading_start
         self.t_end = self.ws.m[K.M_TEND]
-        self.scale = StateNorm(MACRO_RTOL_FACTOR * options.rtol, MACRO_RTOL_FACTOR * options.atol,
-                            vibration.amplitude, vibration.frequency)
+        macro = max(MACRO_RTOL_FACTOR, MACRO_RTOL_MIN / options.rtol)
+        self.scale = StateNorm(macro * options.rtol, macro * options.atol,
+                               vibration.amplitude, vibration.frequency)
         self.resolved_time = 0.0
         self.skipped_periods = 0.0
         self.macro_steps = 0
@@ -153,6 +176,10 @@ class _EnvelopeRun:
         self.dwell_skipped = 0.0
         self.envelope_rows = []  # (t_mid, abar, Fbar) of period-map evaluations at nodes
         self.notes = []
+        self.stopped = ""  # the phase that stopped skipping before the fold ("" if none)
+        self.pending_stop = None  # (phase, test, period) where the macro-steps ended early
+        self.skipped_at = {}  # node period -> periods skipped by the macro-steps up to it
+        self.n_kink = 0
 
     # ---------------------------------------------------------------- helpers
     def t(self, n):
@@ -189,7 +216,8 @@ class _EnvelopeRun:
                        n_rejected=res.n_rejected + int(self.phi.stats[K.P_REJECTED]),
                        n_rhs=res.n_rhs + int(self.phi.stats[K.P_RHS]),
                        periods_skipped=self.skipped_periods + self.dwell_skipped,
-                       dwell_skipped=self.dwell_skipped, macro_steps=self.macro_steps)
+                       dwell_skipped=self.dwell_skipped, macro_steps=self.macro_steps,
+                       skipping_stopped=self.stopped)
 
     def over_budget(self):
         """WALL_TIME_LIMIT or STEP_LIMIT when a limit of the run is used up, else None."""
@@ -211,10 +239,12 @@ class _EnvelopeRun:
         # 2. dwell: try the fixed point, resolving ever longer stretches until it is captured
         n = n_onset
         chunk = DWELL_CHUNK
+        reason = None
         for _ in range(DWELL_TRIES):
             if n_u - 1 - n < DWELL_MIN:
+                reason = None  # the rest of the dwell is short: integrating it is cheap
                 break
-            z, captured = self.dwell_fixed_point(n, n_u - 1)
+            z, captured, reason = self.dwell_fixed_point(n, n_u - 1)
             if z is not None:
                 self.dwell_skipped = float(n_u - 1 - n)
                 self.ws.jump(self.t(n_u - 1), z)
@@ -227,8 +257,12 @@ class _EnvelopeRun:
             if status is not None:
                 return self.finish(status)
             n, chunk = n_next, 2 * chunk
+        if reason is not None and n < n_u - 1:
+            self.record_stop("dwell", f"{reason} (at period {n}); "
+                             f"{n_u - 1 - n} dwell periods integrated")
         # 3. kink: through t_u and N_KINK periods, the last three boundaries kept as nodes
         n_kink = max(n_u + 1 + N_KINK, n + 3)
+        self.n_kink = n_kink
         nodes = []
         for m in (n_kink - 2, n_kink - 1, n_kink):
             status = self.resolve_to(self.t(m))
@@ -241,25 +275,28 @@ class _EnvelopeRun:
     def dwell_fixed_point(self, n, n_last):
         """Newton for Z = Φ(Z) with the spring fixed, from the state at period n.
 
-        Returns (Z, True) when the trajectory has provably converged onto Z by period n_last:
+        Returns (Z, True, None) when the trajectory has provably converged onto Z by period n_last:
         it is within :data:`DWELL_CAPTURE` of Z (so the linearisation holds: Newton from far
         away may find another periodic orbit than the one the sphere approaches) and the
         transient, decaying as ρ^n with ρ the largest multiplier modulus, is below a tenth of
-        the macro tolerance by n_last. Otherwise (None, worth_retrying)."""
+        the macro tolerance by n_last. Otherwise (None, worth_retrying, the test that failed)."""
         y_start = self.ws.y[:3].copy()
         fp = fixed_point(self.phi, y_start, n, self.scale, 1e-3, NEWTON_ITERATIONS + 2)
         if not fp.converged:
-            return None, fp.outcome == "not_converged"
+            return None, fp.outcome == "not_converged", (
+                f"Newton for the fixed point {fp.outcome.replace('_', ' ')} "
+                f"(residual {fp.residual:.3g} x tolerance)")
         z, rho = fp.z, fp.multiplier
         if not rho < 1.0:
-            return None, False
+            return None, False, f"the periodic orbit is unstable (multiplier {rho:.4g})"
         distance = self.scale(y_start - z, z)
         if distance > DWELL_CAPTURE:
-            return None, True
+            return None, True, (f"the state is not yet captured by the orbit (distance "
+                                f"{distance:.3g} > {DWELL_CAPTURE:g} x tolerance)")
         if distance * rho ** (n_last - n) > 0.1:
-            self.notes.append(f"dwell integrated: transient decays as {rho:.4f}^n, too slowly")
-            return None, False
-        return z, True
+            return None, False, (f"the transient decays as {rho:.4f}^n, too slowly to be "
+                                 "below the tolerance by the end of the dwell")
+        return z, True, None
 
     def corrector(self, past, n_new, z):
         """Newton for Z with Φ(Z) = P(n_new + 1), P through the ``past`` nodes and (n_new, Z).
@@ -285,17 +322,25 @@ class _EnvelopeRun:
     def macro_and_tail(self, nodes):
         """Macro-steps from the last resolved node, then the tail.
 
-        The resolved node still rings (period-2, multiplier ≈ −0.9), so it serves only as the
-        anchor of two backward-Euler steps of :data:`H_START` periods, whose corrector projects
-        onto the slow manifold (the ringing enters the slope divided by H). From then on the
-        corrector is of order 2 over smooth nodes, with the predictor–corrector difference as
-        error estimate (a linear predictor while only two smooth nodes exist)."""
+        The resolved node still rings (period-2 or slow complex ringing, |μ| up to ~0.92), so
+        it serves only as the anchor of two backward-Euler steps of :data:`H_START` periods,
+        whose corrector projects onto the slow manifold (the ringing enters the slope divided
+        by H). From then on the corrector is of order 2 over smooth nodes, with the
+        predictor–corrector difference as error estimate (a linear predictor while only two
+        smooth nodes exist). Where the start-up steps fail the error test even at two
+        periods, the anchor's transient is above the tolerance: more periods are resolved
+        (:data:`N_KINK` · 2^j, at most :data:`KINK_EXTENSIONS` times) and the start-up is
+        retried from the new anchor."""
         ws = self.ws
         best_before_tail = (ws.work[K.W_MAXM], ws.work[K.W_TMAXM], ws.work[K.W_AMAXM])
         anchor = nodes[-1]
+        self.skipped_at[anchor[0]] = self.skipped_periods
+        rows_at_anchor = len(self.envelope_rows)
         smooth: list = []
         h = float(H_START)
         mu_first = None
+        extensions = 0
+        stop = None  # why the macro-steps ended before the fold, if they did
         while True:
             limit = self.over_budget()
             if limit is not None:
@@ -304,9 +349,29 @@ class _EnvelopeRun:
                 return self.finish(limit)
             n0 = (smooth or [anchor])[-1][0]
             room = math.floor((self.t_end - self.t(n0)) / self.T) - 2
-            h = min(h, room)
-            if h < 2:
+            if room < 2:
                 break
+            h = min(h, room)
+            if stop is not None:
+                if extensions >= KINK_EXTENSIONS:
+                    break
+                # start-up failed: the anchor's transient is above the tolerance; resolve
+                # more periods from the anchor (ws is still there) and start again
+                more = N_KINK * 2 ** extensions
+                extensions += 1
+                nodes = []
+                for m in (anchor[0] + more - 2, anchor[0] + more - 1, anchor[0] + more):
+                    status = self.resolve_to(self.t(m))
+                    if status is not None:
+                        return self.finish(status)
+                    nodes.append((m, ws.y[:3].copy()))
+                # a smooth node of the failed start-up is dropped: its periods are resolved
+                self.skipped_periods = self.skipped_at[anchor[0]]
+                del self.envelope_rows[rows_at_anchor:]
+                anchor, smooth, h, mu_first, stop = nodes[-1], [], float(H_START), None, None
+                self.skipped_at[anchor[0]] = self.skipped_periods
+                best_before_tail = (ws.work[K.W_MAXM], ws.work[K.W_TMAXM], ws.work[K.W_AMAXM])
+                continue
             n_new = n0 + int(round(h))
             if len(smooth) < 2:
                 # start-up: backward Euler from the anchor (or the first smooth node); the
@@ -323,13 +388,21 @@ class _EnvelopeRun:
                         @ np.array([y for _, y in basis]))
             ok, z, mono, abar, fbar = self.corrector(past, n_new, pred.copy())
             err = 0.0
+            test = "Newton of the corrector did not converge"
             if ok:
                 err = self.scale(z - pred, z) / (len(basis) if len(smooth) >= 2 else 2)
                 ok = err <= 1.0
+                test = f"predictor-corrector error {err:.3g} x tolerance"
             if not ok:
                 self.macro_rejected += 1
+                if len(smooth) < 2:  # start-up: down to a 2-period step, then re-anchor
+                    if h <= 2.0:
+                        stop = ("start-up", f"{test} at a 2-period step")
+                    h = max(h / 4.0, 2.0)
+                    continue
                 h /= 4.0
                 if h < 2:
+                    stop = ("macro-steps", f"{test}; the step cut to {h:.2g} periods")
                     break
                 continue
             mu = np.linalg.eigvals(mono)
@@ -339,14 +412,16 @@ class _EnvelopeRun:
                 # have landed on another branch; if short steps find it too, the motion the
                 # sphere follows is not this period-1 orbit (period doubling, slow ringing)
                 self.macro_rejected += 1
-                h /= 4.0
-                if h < 2 or len(smooth) < 2:
-                    self.notes.append(f"orbit multiplier |mu| = {np.abs(mu).max():.3f}: "
-                                      "resolved from there")
+                if h <= 2.0 or len(smooth) < 2:
+                    self.pending_stop = ("multiplier", f"orbit multiplier |mu| = "
+                                         f"{np.abs(mu).max():.3f} (limit {MU_ABS_MAX})", n0)
                     break
+                h = max(h / 4.0, 2.0)
                 continue
+            startup = len(smooth) < 2
             self.macro_steps += 1
             self.skipped_periods += n_new - n0 - 1
+            self.skipped_at[n_new] = self.skipped_periods
             smooth.append((n_new, z))
             self.envelope_rows.append((self.t(n_new) + 0.5 * self.T, abar, fbar))
             mu_real = mu[np.abs(mu.imag) < 1e-9].real
@@ -358,9 +433,19 @@ class _EnvelopeRun:
             # gap 1 − μ has halved.
             if mu_top > max(MU_SWITCH, 1.0 - FOLD_GAP_RATIO * (1.0 - mu_first)):
                 break
-            if len(smooth) >= 2:
+            if not startup:  # the start-up's first-order error does not steer h
                 fac = 0.9 * err ** (-1.0 / 3.0) if err > 0 else MAX_GROWTH
                 h = h * min(MAX_GROWTH, max(0.25, fac))
+                if h < 2:
+                    stop = ("macro-steps", f"the step-size controller asks for {h:.2g} "
+                            f"periods (error {err:.3g} x tolerance)")
+                    break
+        if extensions:
+            self.notes.append(f"start-up after the kink retried {extensions}x, "
+                              f"{self.t(anchor[0]) / self.T - self.t(self.n_kink) / self.T:.0f} "
+                              "more periods resolved")
+        if stop is not None:
+            self.pending_stop = (stop[0], stop[1], n0)
         return self.tail([anchor] + smooth, best_before_tail)
 
     def tail(self, node_list, best_before_tail):
@@ -372,11 +457,43 @@ class _EnvelopeRun:
             if t_start > ws.work[K.W_T] or redo > 0:
                 ws.work[K.W_MAXM], ws.work[K.W_TMAXM], ws.work[K.W_AMAXM] = best_before_tail
                 ws.jump(t_start, y_start)
+                # the periods after the restart node are resolved now, not skipped
+                self.skipped_periods = self.skipped_at.get(n_start, self.skipped_periods)
             status = self.resolve_to(math.inf)
             if status != Status.DETACHED:
                 return self.finish(status)
             if ws.work[K.W_TMAXM] > t_start + 2.0 * self.T:
                 if redo:
                     self.notes.append(f"tail restarted {redo}x from an earlier node")
+                self.judge_stop()
                 return self.finish(status)
+        self.record_stop("tail", f"the pull-off maximum lies at the start of the resolved tail "
+                         f"after {MAX_REDOS} restarts from earlier nodes: brute force")
         return None
+
+    def record_stop(self, phase, test):
+        """Say in the message which phase stopped skipping early and on what test; the first
+        such phase is the result's ``skipping_stopped``."""
+        self.notes.append(f"skipping stopped in the {phase}: {test}")
+        if not self.stopped:
+            self.stopped = phase
+
+    def judge_stop(self):
+        """After detachment: when fewer than :data:`SKIP_TARGET` of the run's periods were
+        skipped, say why (message, ``skipping_stopped``): the early end of the macro-steps
+        and its test, or, without one, where the resolved periods went."""
+        ws = self.ws
+        t_det = ws.work[K.W_TDET]
+        total = (t_det - self.t_on) / self.T
+        skipped = self.skipped_periods + self.dwell_skipped
+        if not (total > 0 and skipped < SKIP_TARGET * total):
+            return
+        share = f"{100 * skipped / total:.1f} % of {total:.0f} periods skipped"
+        if self.pending_stop is not None:
+            phase, test, n_stop = self.pending_stop
+            after = (t_det - self.t(n_stop)) / self.T
+            self.record_stop(phase, f"{test} at period {n_stop}, {after:.0f} periods before "
+                             f"detachment; resolved from there ({share})")
+        elif not self.stopped:
+            self.record_stop("macro-steps", f"{share}: {self.macro_steps} macro-steps, the "
+                             "rest resolved (onset, dwell, kink, tail)")

@@ -28,7 +28,7 @@ from .result import SolverOptions
 
 #: Loosest inner tolerance of the period map [-]: requested tolerances looser than this apply
 #: to the brute-force stretches only.
-PERIOD_MAP_MAX_RTOL = 1e-5
+PERIOD_MAP_MAX_RTOL = 1e-6
 
 
 class PeriodMap:

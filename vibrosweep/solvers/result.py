@@ -110,7 +110,10 @@ class PointResult:
     when ``status`` is ``DETACHED`` and NaN otherwise. pull_off_error is the absolute
     error estimate (NaN when no second solve was made or it ran out of its budget, which the
     message then says); ill_conditioned says the pull-off jumped between tolerances. periods_skipped counts the vibration periods the cycle-skipping
-    method did not integrate, dwell_skipped those of them in the dwell before unloading.
+    method did not integrate, dwell_skipped those of them in the dwell before unloading;
+    skipping_stopped names the phase of that method which stopped skipping early ("" when
+    none did; :data:`vibrosweep.solvers.envelope.SKIPPING_STOPS`), the message says on what
+    test.
     """
 
     status: Status
@@ -134,6 +137,7 @@ class PointResult:
     periods_skipped: float = 0.0
     dwell_skipped: float = 0.0
     macro_steps: int = 0
+    skipping_stopped: str = ""
     wall_time: float = 0.0
     method: str = ""
     history: dict | None = field(default=None, compare=False, repr=False)

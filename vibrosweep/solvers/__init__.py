@@ -69,6 +69,20 @@ def _pull_off_cycle(result: PointResult, protocol: Protocol, vibration: Vibratio
 _OUT_OF_BUDGET = (Status.WALL_TIME_LIMIT, Status.STEP_LIMIT)
 
 
+#: Further solves, each at a tenth of the previous tolerance, before a point whose first two
+#: solves disagree is called ill-conditioned.
+MAX_ESCALATIONS = 2
+#: Tightest tolerance an escalation asks for.
+ESCALATION_MIN_RTOL = 1e-12
+
+
+def _agree(a: PointResult, b: PointResult, rtol: float) -> bool:
+    """Two detached solves agree when their pull-offs differ by at most
+    max(100 rtol, :data:`ILL_CONDITIONED_FLOOR`) relative, rtol the looser of their
+    tolerances."""
+    return abs(a.pull_off - b.pull_off) <= max(100 * rtol, ILL_CONDITIONED_FLOOR) * abs(a.pull_off)
+
+
 def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibration,
           options: SolverOptions = SolverOptions(),
           history: HistoryOptions = HistoryOptions()) -> PointResult:
@@ -76,15 +90,24 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
 
     With ``options.error_estimate`` a detached run is solved again at a tenth of the
     tolerances (no histories): ``pull_off_error`` = |P(rtol) − P(rtol/10)| estimates the error
-    of the reported P(rtol), and ``ill_conditioned`` is set when the second solve does not
-    detach or the two differ by more than max(100 rtol, 1e-4) relative.
+    of the reported P(rtol). When the two differ by more than max(100 rtol, 1e-4) relative,
+    the point is refined before it is judged: solved again at rtol/100, then rtol/1000
+    (:data:`MAX_ESCALATIONS`), until two successive solves agree to that bound at the looser
+    one's rtol. Then the most accurate solve is reported (its pull-off and the values of that
+    run; the histories stay those of the first solve), ``pull_off_error`` is the difference
+    of the last two (an upper estimate: it is the error of the less accurate one) and
+    ``n_escalations`` says how many further solves were made. A pull-off that keeps moving
+    under refinement (detachment hopping between cycles), or a solve at rtol/10 that does not
+    detach, sets ``ill_conditioned``; the first solve is then reported, with
+    ``pull_off_error`` the largest difference seen.
 
     ``options.max_wall_seconds`` is one deadline for the whole point: the first solve, the
-    cycle-skipping method's fallback to brute force and the second solve all stop at it
-    (``wall_time`` is the point's total). When the second solve runs out of its budget (the
-    deadline or ``max_steps``) the estimate is missing: ``pull_off_error`` stays NaN,
-    ``ill_conditioned`` False, the first solve's status and pull-off are kept and the message
-    says so.
+    cycle-skipping method's fallback to brute force, the second solve and the escalations all
+    stop at it (``wall_time`` is the point's total). When the second solve runs out of its
+    budget (the deadline or ``max_steps``) the estimate is missing: ``pull_off_error`` stays
+    NaN, ``ill_conditioned`` False, the first solve's status and pull-off are kept and the
+    message says so. When an escalation runs out of its budget, the point is judged on the
+    solves made (two that disagree: ``ill_conditioned``), and the message says so.
     """
     name = select_method(options, params, vibration)
     try:
@@ -100,8 +123,12 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
         return replace(result, wall_time=time.perf_counter() - start,
                        message=result.message + "; no error estimate: no wall time left for "
                        "the solve at rtol/10")
-    tight = replace(options, rtol=max(options.rtol / 10, 1e-14),
-                    atol=max(options.atol / 10, 1e-16), error_estimate=False)
+
+    def tighter(rtol: float, atol: float) -> SolverOptions:
+        return replace(options, rtol=max(rtol / 10, 1e-14), atol=max(atol / 10, 1e-16),
+                       error_estimate=False)
+
+    tight = tighter(options.rtol, options.atol)
     second = method(params, protocol, vibration, tight, HistoryOptions(), deadline=deadline)
     wall = time.perf_counter() - start
     if second.status in _OUT_OF_BUDGET:
@@ -111,17 +138,49 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
     if second.status != Status.DETACHED:
         return replace(result, ill_conditioned=True, wall_time=wall,
                        message=result.message + f"; at rtol/10: {second.message}")
-    error = abs(result.pull_off - second.pull_off)
-    ill = error > max(100 * options.rtol, ILL_CONDITIONED_FLOOR) * abs(result.pull_off)
-    message = result.message
-    if ill:
-        cycles = (_pull_off_cycle(result, protocol, vibration),
-                  _pull_off_cycle(second, protocol, vibration))
-        message += (f"; ill-conditioned: pull-off {second.pull_off:.7g} at rtol/10"
-                    + (f" (cycle {cycles[1]} instead of {cycles[0]})"
-                       if cycles[0] != cycles[1] else ""))
-    return replace(result, pull_off_error=error, ill_conditioned=ill, wall_time=wall,
-                   message=message)
+    if _agree(result, second, options.rtol):
+        return replace(result, pull_off_error=abs(result.pull_off - second.pull_off),
+                       wall_time=wall)
+    # refine before judging: solve at ever tighter tolerances until two successive agree
+    solves = [(options, result), (tight, second)]
+    note = ""
+    while len(solves) - 2 < MAX_ESCALATIONS:
+        previous = solves[-1][0]
+        if previous.rtol / 10 < ESCALATION_MIN_RTOL:
+            break
+        if time.perf_counter() >= deadline:
+            note = "escalation stopped: no wall time left"
+            break
+        refined_options = tighter(previous.rtol, previous.atol)
+        refined = method(params, protocol, vibration, refined_options, HistoryOptions(),
+                         deadline=deadline)
+        if refined.status in _OUT_OF_BUDGET:
+            note = (f"escalation to rtol {refined_options.rtol:.0e} stopped "
+                    f"({refined.status.label})")
+            break
+        if refined.status != Status.DETACHED:
+            note = f"at rtol {refined_options.rtol:.0e}: {refined.message}"
+            break
+        solves.append((refined_options, refined))
+        if _agree(solves[-2][1], refined, previous.rtol):
+            break
+    wall = time.perf_counter() - start
+    escalations = len(solves) - 2
+    ladder = ", ".join(f"{r.pull_off:.7g} at rtol {o.rtol:.0e}" for o, r in solves)
+    (o_last, last), (o_prev, prev) = solves[-1], solves[-2]
+    if escalations and _agree(prev, last, o_prev.rtol):
+        message = (last.message + f"; refined: {ladder}; reported from the solve at rtol "
+                   f"{o_last.rtol:.0e}")
+        return replace(last, pull_off_error=abs(last.pull_off - prev.pull_off),
+                       ill_conditioned=False, wall_time=wall, n_escalations=escalations,
+                       history=result.history, message=message)
+    pulls = [r.pull_off for _, r in solves]
+    cycles = [_pull_off_cycle(r, protocol, vibration) for _, r in solves]
+    message = (result.message + f"; ill-conditioned: pull-off {ladder}"
+               + (f" (cycles {', '.join(map(str, cycles))})" if len(set(cycles)) > 1 else "")
+               + (f"; {note}" if note else ""))
+    return replace(result, pull_off_error=max(pulls) - min(pulls), ill_conditioned=True,
+                   wall_time=wall, n_escalations=escalations, message=message)
 
 
 __all__ = ["solve", "METHODS", "METHOD_NAMES", "SolverOptions", "HistoryOptions", "PointResult",

@@ -446,6 +446,13 @@ class _EnvelopeRun:
                               "more periods resolved")
         if stop is not None:
             self.pending_stop = (stop[0], stop[1], n0)
+        if len(smooth) < 2:
+            # a start-up node carries the first-order step's error (up to the macro tolerance,
+            # 100 rtol): with no order-2 node the tail starts from the resolved anchor (ws is
+            # still there), and its periods count as resolved
+            self.skipped_periods = self.skipped_at[anchor[0]]
+            del self.envelope_rows[rows_at_anchor:]
+            smooth = []
         return self.tail([anchor] + smooth, best_before_tail)
 
     def tail(self, node_list, best_before_tail):

@@ -113,7 +113,8 @@ class PointResult:
     method did not integrate, dwell_skipped those of them in the dwell before unloading;
     skipping_stopped names the phase of that method which stopped skipping early ("" when
     none did; :data:`vibrosweep.solvers.envelope.SKIPPING_STOPS`), the message says on what
-    test.
+    test. n_escalations counts the solves beyond the error estimate's second one that
+    :func:`vibrosweep.solvers.solve` made before judging the point.
     """
 
     status: Status
@@ -138,6 +139,7 @@ class PointResult:
     dwell_skipped: float = 0.0
     macro_steps: int = 0
     skipping_stopped: str = ""
+    n_escalations: int = 0
     wall_time: float = 0.0
     method: str = ""
     history: dict | None = field(default=None, compare=False, repr=False)

@@ -56,6 +56,7 @@ Then per scene: the envelope at rtol 1e-6 against the dopri5 row whose pull-off 
 Run:  /work/venv/bin/python scripts/bench_work_precision.py [--quick] [--scenes a,b,c,d]
           [--cap 30] [--regenerate] [--ref-cache PATH] [--json PATH] [--no-estimate]
           [--rtols 1e-4,...] [--methods dopri5,envelope] [--no-scipy]
+      or  ... scripts/bench_work_precision.py --corners   (the slow corners of issue 16 only)
 --quick: scenes a and c, rtol 1e-6 and 1e-8, cap 10 s. The full run takes ~15–25 minutes on
 first use (the rig reference is most of it), a few minutes less with the cache. Writes
 bench-cache/work_precision.json and, if matplotlib is importable, bench-cache/work_precision.png
@@ -465,6 +466,50 @@ def bench_scipy(s, method, rtol, cap, ppp):
     return row
 
 
+# ---- slow corners (issue 16) -----------------------------------------------------------------
+#: Scenes of the parameter box's corners that were slow at default settings; study parameters,
+#: t̃_on = 5, t̃_u = 20, unless changed. Each is run through ``solve`` at default settings
+#: (auto, rtol 1e-6, with the error estimate) and its pull-off compared with the same method at
+#: rtol 1e-9 (for the resonance corner brute force at rtol 1e-6, 77 s, agrees with that to 4.4e-6).
+CORNERS = {
+    "corner: zeta 1, preload -30, rate -1e-3, f = f_nc 7.81":
+        (dict(zeta=1.0, preload=-30.0, rate=-1e-3), Vibration(8.0, 7.81)),
+    "corner: amplitude 100, f 300, rate -1":
+        (dict(rate=-1.0), Vibration(100.0, 300.0)),
+}
+
+
+def bench_corners(wall_limit):
+    """One row per corner: wall s (with the estimate), status, method, periods skipped, the
+    pull-off against rtol 1e-9 and the message."""
+    print(f"\n{'corner':<52}| {'wall s':>7} | {'status':<10}| {'method':<9}| {'skip %':>6} | "
+          f"{'rel.err P':>9} | message")
+    out = []
+    for name, (changes, vb) in CORNERS.items():
+        p = DimensionlessParameters(**{**STUDY, **changes})
+        pr = Protocol(5.0, 20.0)
+        log(f"[{name}] default settings ...")
+        w0 = time.perf_counter()
+        r = solve(p, pr, vb, SolverOptions(max_wall_seconds=wall_limit))
+        wall = time.perf_counter() - w0
+        ref = math.nan
+        if r.status == Status.DETACHED:
+            log(f"[{name}] rtol 1e-9 ...")
+            ref = solve(p, pr, vb, SolverOptions(method=r.method.split("(")[0], rtol=1e-9,
+                                                 atol=1e-12, error_estimate=False,
+                                                 max_wall_seconds=wall_limit)).pull_off
+        total = ((r.t_final - pr.vibration_on) / vb.period)
+        row = dict(scene=name, wall_s=wall, status=r.status.label, method=r.method,
+                   skip_fraction=r.periods_skipped / total if total > 0 else math.nan,
+                   pull_off=r.pull_off, reference=ref, rel_error=rel(r.pull_off, ref),
+                   message=r.message, load1=os.getloadavg()[0])
+        out.append(row)
+        print(f"{name:<52}| {wall:>7.3g} | {row['status']:<10}| {r.method:<9}| "
+              f"{g(100 * row['skip_fraction'], '.1f'):>6} | {g(row['rel_error'], '+.1e'):>9} | "
+              f"{r.message}", flush=True)
+    return out
+
+
 # ---- output ----------------------------------------------------------------------------------
 HEADER = (f"{'scene':<14}| {'method':<12}| {'rtol':<6}| {'wall s':>9} | {'s/1000 per':>10} | "
           f"{'rhs evals':>10} | {'per resolv':>10} | {'rel.err P':>9} | {'err ā(t)':>8} | "
@@ -616,11 +661,25 @@ def main(argv=None):
     ap.add_argument("--rtols", default=None,
                     help="comma-separated tolerances, e.g. 1e-4,1e-5,1e-6 (default 1e-5..1e-8)")
     ap.add_argument("--no-scipy", action="store_true", help="skip the scipy baselines")
+    ap.add_argument("--corners", action="store_true",
+                    help="only the slow corners of issue 16 (default settings, with estimate)")
+    ap.add_argument("--corner-wall", type=float, default=120.0,
+                    help="wall limit of one corner point [s]")
     ap.add_argument("--methods", default=",".join(METHODS),
                     help="comma-separated, from dopri5,envelope (default both)")
     ap.add_argument("--no-estimate", action="store_true",
                     help="skip the extra solve() with error_estimate for pull_off_error")
     a = ap.parse_args(argv)
+    if a.corners:
+        print(f"code: {code_version()}; load average at start: {os.getloadavg()[0]:.2f}")
+        solve(*TINY, options("envelope", 1e-6))  # compile / load the kernels
+        rows = bench_corners(a.corner_wall)
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        path = a.json.with_name(a.json.stem + "_corners.json")
+        path.write_text(json.dumps(clean(dict(
+            date=datetime.datetime.now().isoformat(timespec="seconds"), rows=rows)), indent=1))
+        print(f"wrote {path}")
+        return
     cap = a.cap if a.cap is not None else (10.0 if a.quick else 30.0)
     keys = (a.scenes.split(",") if a.scenes else (["a", "c"] if a.quick else ["a", "b", "c", "d"]))
     rtols = QUICK_RTOLS if a.quick else RTOLS

@@ -706,6 +706,19 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
 
 
 # ---- one period with its sensitivity, for the cycle-skipping method -------------------------
+@njit(cache=True)
+def variational_error_norm(err, y0, y1, rtol):
+    """RMS of the error of the sensitivity entries y[5:14] (the 3×3 matrix S = ∂y/∂y(t0)),
+    scaled by rtol·max(|S0|, |S1|, 1): S starts as the identity, so its entries are weighed
+    against 1 or their own size, whichever is larger."""
+    acc = 0.0
+    for i in range(5, 14):
+        sc = rtol * max(abs(y0[i]), abs(y1[i]), 1.0)
+        e = err[i] / sc
+        acc += e * e
+    return math.sqrt(acc / 9.0)
+
+
 P_STEPS, P_REJECTED, P_RHS, P_H, P_NREC = range(5)
 P_SIZE = 5
 # one_period return codes
@@ -724,7 +737,8 @@ def one_period(y, t0, t1, m, opts, stats, steps, replay):
 
     S (9 entries, row-major) carries the variational equations, so that with S(t0) = I it ends
     as the monodromy matrix ∂y(t1)/∂y(t0) of the physical states, consistent with the step
-    sequence taken. Error control covers the three physical states only. Steps land on t̃_u
+    sequence taken. Error control covers the three physical states and S (each entry against
+    rtol · max(|S|, 1)), not the two quadratures. Steps land on t̃_u
     when it lies inside (t0, t1). ``stats`` holds step counters and, in ``stats[P_H]``, the
     step size to start with (updated for the next call).
 
@@ -777,6 +791,12 @@ def one_period(y, t0, t1, m, opts, stats, steps, replay):
         nst = dopri5_step(t, y, h, k, m, ynew, err, ytmp)
         stats[P_RHS] += nst if nst > 0 else -nst
         en, ok = step_error(nst, err, y, ynew, rtol, atol)
+        if ok and n == VARIATIONAL_SIZE:
+            # the monodromy matrix is part of the result: its error is controlled too (at
+            # steps on the stability limit of the stiff closing phase the state stays
+            # accurate while S does not)
+            en = max(en, variational_error_norm(err, y, ynew, rtol))
+            ok = en <= 1.0 and math.isfinite(en)
         if not ok:
             stats[P_REJECTED] += 1
             rejects_in_row += 1

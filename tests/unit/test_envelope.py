@@ -321,3 +321,25 @@ def test_the_period_map_monodromy_is_right_at_loose_tolerances():
         for _ in range(3):  # the step sequence changes from call to call
             mu = np.sort(np.linalg.eigvals(phi(y, 30)[2]).real)
             np.testing.assert_allclose(mu, mu_ref, atol=3e-3)
+
+
+def test_the_monodromy_is_under_error_control_at_a_large_amplitude():
+    """X̃_b = 100, f̃ = 300, 30 and 480 periods after onset: at inner rtol 1e-6 without error
+    control on the variational equations the multipliers were 7e17 and 3e21 on some calls
+    (the state itself right); against inner rtol 1e-10 they now agree to 1e-3."""
+    params = DimensionlessParameters(k=0.0774, zeta=0.0317, v0=9.168e-4, alpha=0.531,
+                                     preload=-6.547, rate=-1.0)
+    vibration = Vibration(100.0, 300.0)
+    tight = SolverOptions(rtol=1e-9, atol=1e-12)
+    ws = Workspace(params, Protocol(0.0, 1e6), vibration, tight, HistoryOptions())
+    from vibrosweep.solvers.dopri5 import run_kernel
+    for n in (30, 480):
+        assert run_kernel(ws, tight, math.inf, n * vibration.period) is None
+        y = ws.y[:3].copy()
+        reference = PeriodMap(ws, tight)
+        reference.opts[K.O_RTOL], reference.opts[K.O_ATOL] = 1e-10, 1e-13
+        mu_ref = np.sort(np.abs(np.linalg.eigvals(reference(y, n)[2])))
+        phi = PeriodMap(ws, SolverOptions())
+        for _ in range(3):
+            mu = np.sort(np.abs(np.linalg.eigvals(phi(y, n)[2])))
+            np.testing.assert_allclose(mu, mu_ref, atol=1e-3)

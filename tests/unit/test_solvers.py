@@ -32,17 +32,17 @@ def _params(changes):
 @pytest.mark.parametrize("scene", list(SMOOTH_SCENES))
 def test_a_smooth_scene_is_refined_not_flagged(scene):
     """Before: off by 1.4e-4 ... 7.8e-4 and flagged ill_conditioned at default settings. The
-    solves at rtol 1e-6 and 1e-7 disagree beyond 1e-4; the one at 1e-8 agrees with the one at
-    1e-7, and is reported. Its error estimate is the 1e-7/1e-8 difference, an upper estimate
-    of its error (measured 4-12x here)."""
+    solves at rtol 1e-6 and 1e-7 disagree beyond 1e-4; those at 1e-8 and 1e-9 agree with the
+    one before, and the one at 1e-9 is reported. Its error estimate is the 1e-8/1e-9
+    difference, an upper estimate of its error."""
     changes, vibration, converged, method = SMOOTH_SCENES[scene]
     res = solve(_params(changes), PROTOCOL, vibration)
     assert res.status == Status.DETACHED and res.method == method
-    assert not res.ill_conditioned and res.n_escalations == 1, res.message
-    assert res.pull_off == pytest.approx(converged, rel=2e-5)
+    assert not res.ill_conditioned and res.n_escalations == 2, res.message
+    assert res.pull_off == pytest.approx(converged, rel=2e-6)
     true_error = abs(res.pull_off - converged)
     assert true_error <= res.pull_off_error <= 1e-4 * converged
-    assert "refined:" in res.message and "reported from the solve at rtol 1e-08" in res.message
+    assert "refined:" in res.message and "reported from the solve at rtol 1e-09" in res.message
 
 
 def test_a_smooth_scene_the_envelope_method_gets_within_1e4_is_reported_unrefined():
@@ -60,15 +60,29 @@ def test_a_smooth_scene_the_envelope_method_gets_within_1e4_is_reported_unrefine
 
 def test_a_pull_off_that_keeps_moving_stays_ill_conditioned():
     """k̃ = 0.005, r̃ = −1: detachment hops between cycles (17.66, 17.71, 18.04, 17.60 at
-    rtol 1e-6 ... 1e-9; the converged value itself moves 2.6 % between 1e-10 and 1e-11)."""
+    rtol 1e-6 ... 1e-9; the converged value itself moves 2.6 % between 1e-10 and 1e-11).
+    The second disagreement in a row (at rtol 1e-8) ends the refinement."""
     res = solve(_params(dict(k=0.005, rate=-1.0)), PROTOCOL, Vibration(8.0, 16.62))
     assert res.status == Status.DETACHED and res.ill_conditioned
-    assert res.n_escalations == solvers.MAX_ESCALATIONS
+    assert res.n_escalations == 1
     assert "ill-conditioned" in res.message and "cycles" in res.message
     first = solve(_params(dict(k=0.005, rate=-1.0)), PROTOCOL, Vibration(8.0, 16.62),
                   SolverOptions(error_estimate=False))
     assert res.pull_off == first.pull_off  # the first solve is reported
     assert res.pull_off_error > 1e-2 * res.pull_off  # the spread seen under refinement
+
+
+STUDY_MAP = DimensionlessParameters(**BASE, rate=-0.1)
+
+
+def test_two_solves_agreeing_by_chance_do_not_clear_a_hopping_point():
+    """Study map, amplitude 7, frequency 4 (below the contact resonance): brute force gives
+    11.35181, 11.34744, 11.34744, 11.35186, 11.35186, 11.35186 at rtol 1e-6 ... 1e-11
+    (measured): the 1e-7 and 1e-8 solves agree, the 1e-9 one does not. One agreement would
+    have cleared the point with 11.34744; it stays flagged."""
+    res = solve(STUDY_MAP, Protocol(50.0, 100.0), Vibration(7.0, 4.0))
+    assert res.method == "dopri5" and res.ill_conditioned, res.message
+    assert res.n_escalations == 2
 
 
 def test_an_escalation_out_of_budget_leaves_the_point_flagged(monkeypatch):
@@ -88,3 +102,46 @@ def test_an_escalation_out_of_budget_leaves_the_point_flagged(monkeypatch):
     assert res.ill_conditioned and res.n_escalations == 0
     assert "escalation to rtol 1e-08 stopped (wall_time_limit)" in res.message
     assert math.isfinite(res.pull_off_error)
+
+
+# ---- slow corners (issue 16, part 2) -------------------------------------------------------------
+def test_the_slow_resonance_corner_is_skipped_by_auto():
+    """ζ = 1, F̃_c0 = −30, r̃ = −1e-3, X̃_b = 8 at the contact resonance f̃ = 7.81: ~10^6
+    periods. auto picked brute force (below 1.2 f̃_nc): 77 s at rtol 1e-6 (measured, giving
+    32.5716779). The run is long (≥ 10^5 periods by the lower bound), so auto now skips
+    cycles. Reference: the envelope method at rtol 1e-8 and 1e-9, 32.5718204 and
+    32.5718210 (brute force at 1e-6 agrees with them to 4.4e-6)."""
+    params = _params(dict(zeta=1.0, preload=-30.0, rate=-1e-3))
+    vibration = Vibration(8.0, 7.81)
+    assert solvers.estimated_periods(params, PROTOCOL, vibration) > 1e5
+    res = solve(params, PROTOCOL, vibration, SolverOptions(max_wall_seconds=20.0))
+    assert res.status == Status.DETACHED and res.method == "envelope", res.message
+    assert res.pull_off == pytest.approx(32.571821, rel=2e-5)
+    assert res.pull_off_error < 1e-4 * res.pull_off and not res.ill_conditioned
+    total = (res.t_detach - PROTOCOL.vibration_on) / vibration.period
+    assert res.periods_skipped > 0.99 * total
+
+
+def test_auto_keeps_brute_force_below_the_resonance_for_short_runs():
+    """The study map below the resonance (~900 periods) stays with brute force."""
+    params = DimensionlessParameters(**BASE, rate=-0.1)
+    vibration = Vibration(7.0, 4.0)
+    assert solvers.estimated_periods(params, Protocol(50.0, 100.0), vibration) < 1e4
+    assert solvers.select_method(SolverOptions(), params, vibration,
+                                 Protocol(50.0, 100.0)) == "dopri5"
+
+
+def test_a_scene_in_contact_to_t_end_skips_its_cycles():
+    """Amplitude 100 at f̃ = 300 (study parameters, r̃ = −1) stays in contact to t̃_end
+    (66 443 periods): brute force took 25-30 s to say so (measured, status time_limit). The
+    envelope method's dwell found an 'unstable' orbit (multiplier 4e13: at inner rtol 1e-6 the
+    steps of the stiff closing phase sat on the stability limit, and the monodromy matrix
+    was garbage), and its macro-steps stopped on the slowly decaying ringing (|μ| = 0.994)
+    after the kink. With the monodromy under error control and the ringing resolved before
+    the macro-steps restart, it ends at t̃_end after skipping most periods."""
+    params = _params(dict(rate=-1.0))
+    vibration = Vibration(100.0, 300.0)
+    res = solve(params, PROTOCOL, vibration, SolverOptions(max_wall_seconds=10.0))
+    assert res.status == Status.TIME_LIMIT and res.method == "envelope", res.message
+    total = (res.t_final - PROTOCOL.vibration_on) / vibration.period
+    assert res.periods_skipped > 0.9 * total, res.message

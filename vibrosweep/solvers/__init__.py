@@ -34,20 +34,45 @@ def contact_resonance(params: DimensionlessParameters) -> float:
     return math.sqrt(float(jkr_contact_stiffness(equilibrium_radius(params.preload))) / params.k)
 
 
+#: ... and below it too when a run is at least this many vibration periods long (by the
+#: lower bound of :func:`estimated_periods`).
+AUTO_LONG_RUN_PERIODS = 1e5
+
+
+def estimated_periods(params: DimensionlessParameters, protocol: Protocol,
+                      vibration: Vibration) -> float:
+    """A lower bound of a run's vibration periods [-]: the dwell t̃_u − t̃_on plus the
+    unloading until the spring's pull has risen from the preload to the quasi-static JKR
+    pull-off 3/2, (3/2 − F̃_c0) / (k̃ |r̃|), divided by the period 2π/f̃."""
+    if not vibration.amplitude > 0:
+        return 0.0
+    dwell = max(protocol.unloading_start - protocol.vibration_on, 0.0)
+    unloading = (1.5 - params.preload) / (params.k * abs(params.rate))
+    return (dwell + unloading) / vibration.period
+
+
 def select_method(options: SolverOptions, params: DimensionlessParameters,
-                  vibration: Vibration) -> str:
+                  vibration: Vibration, protocol: Protocol | None = None) -> str:
     """The concrete method "auto" stands for in this scene.
 
     Cycle skipping where the motion settles onto a periodic orbit: with vibration above the
     contact resonance. Below it (f̃ ≤ 1.2 f̃_nc at the preload) the response is often not
     period-1 (period doubling, slow ringing; on the study map the pull-off there moves by
     up to 2 % with the tolerance), and periods are long, so brute force is both the safer and
-    the cheap choice. Without vibration there is no period to skip.
+    the cheap choice — unless the run is long (``protocol`` given and at least
+    :data:`AUTO_LONG_RUN_PERIODS` periods by :func:`estimated_periods`): brute force then
+    costs minutes, and the cycle-skipping method's own tests (the dwell's capture, the orbit's
+    multipliers, the corrector's error) resolve the periods where the orbit is not period-1.
+    Without vibration there is no period to skip.
     """
     if options.method != "auto":
         return options.method
-    if vibration.amplitude > 0 and (
-            vibration.frequency > AUTO_RESONANCE_MARGIN * contact_resonance(params)):
+    if not vibration.amplitude > 0:
+        return "dopri5"
+    if vibration.frequency > AUTO_RESONANCE_MARGIN * contact_resonance(params):
+        return "envelope"
+    if protocol is not None and (estimated_periods(params, protocol, vibration)
+                                 >= AUTO_LONG_RUN_PERIODS):
         return "envelope"
     return "dopri5"
 
@@ -69,8 +94,8 @@ def _pull_off_cycle(result: PointResult, protocol: Protocol, vibration: Vibratio
 _OUT_OF_BUDGET = (Status.WALL_TIME_LIMIT, Status.STEP_LIMIT)
 
 
-#: Further solves, each at a tenth of the previous tolerance, before a point whose first two
-#: solves disagree is called ill-conditioned.
+#: Further solves, each at a tenth of the previous tolerance, that a point whose first two
+#: solves disagree may get before it is judged.
 MAX_ESCALATIONS = 2
 #: Tightest tolerance an escalation asks for.
 ESCALATION_MIN_RTOL = 1e-12
@@ -92,13 +117,15 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
     tolerances (no histories): ``pull_off_error`` = |P(rtol) − P(rtol/10)| estimates the error
     of the reported P(rtol). When the two differ by more than max(100 rtol, 1e-4) relative,
     the point is refined before it is judged: solved again at rtol/100, then rtol/1000
-    (:data:`MAX_ESCALATIONS`), until two successive solves agree to that bound at the looser
-    one's rtol. Then the most accurate solve is reported (its pull-off and the values of that
-    run; the histories stay those of the first solve), ``pull_off_error`` is the difference
-    of the last two (an upper estimate: it is the error of the less accurate one) and
-    ``n_escalations`` says how many further solves were made. A pull-off that keeps moving
-    under refinement (detachment hopping between cycles), or a solve at rtol/10 that does not
-    detach, sets ``ill_conditioned``; the first solve is then reported, with
+    (:data:`MAX_ESCALATIONS`). It is cleared when two refinements in a row agree to that bound
+    (three successive solves, each pair at the looser one's rtol): the most accurate solve is
+    reported (its pull-off and the values of that run; the histories stay those of the first
+    solve), ``pull_off_error`` is the difference of the last two (an upper estimate: it is the
+    error of the less accurate one) and ``n_escalations`` says how many further solves were
+    made. It is flagged ``ill_conditioned`` when two differences in a row are beyond the bound
+    (the pull-off keeps moving: detachment hopping between cycles), when the refinements run
+    out (:data:`MAX_ESCALATIONS`, the deadline, ``max_steps``: the message says which), or
+    when the solve at rtol/10 does not detach; the first solve is then reported, with
     ``pull_off_error`` the largest difference seen.
 
     ``options.max_wall_seconds`` is one deadline for the whole point: the first solve, the
@@ -106,10 +133,9 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
     stop at it (``wall_time`` is the point's total). When the second solve runs out of its
     budget (the deadline or ``max_steps``) the estimate is missing: ``pull_off_error`` stays
     NaN, ``ill_conditioned`` False, the first solve's status and pull-off are kept and the
-    message says so. When an escalation runs out of its budget, the point is judged on the
-    solves made (two that disagree: ``ill_conditioned``), and the message says so.
+    message says so.
     """
-    name = select_method(options, params, vibration)
+    name = select_method(options, params, vibration, protocol)
     try:
         method = METHODS[name]
     except KeyError:
@@ -141,12 +167,18 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
     if _agree(result, second, options.rtol):
         return replace(result, pull_off_error=abs(result.pull_off - second.pull_off),
                        wall_time=wall)
-    # refine before judging: solve at ever tighter tolerances until two successive agree
+    # refine before judging: a point is cleared when two refinements in a row agree (three
+    # successive solves within the bound), flagged when two differences in a row are beyond
+    # it: the pull-off keeps moving. One agreement alone is not enough: where detachment hops
+    # between cycles two successive solves can agree by chance (study map, amplitude 7,
+    # frequency 4: 11.3518, 11.3474, 11.3474, 11.3519 at rtol 1e-6 ... 1e-9).
     solves = [(options, result), (tight, second)]
+    agreements = 0
     note = ""
     while len(solves) - 2 < MAX_ESCALATIONS:
         previous = solves[-1][0]
         if previous.rtol / 10 < ESCALATION_MIN_RTOL:
+            note = f"escalation stopped at rtol {previous.rtol:.0e}"
             break
         if time.perf_counter() >= deadline:
             note = "escalation stopped: no wall time left"
@@ -163,12 +195,18 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
             break
         solves.append((refined_options, refined))
         if _agree(solves[-2][1], refined, previous.rtol):
-            break
+            agreements += 1
+            if agreements == 2:
+                break
+        elif agreements == 0:
+            break  # a second disagreement in a row: it keeps moving
+        else:
+            agreements = 0
     wall = time.perf_counter() - start
     escalations = len(solves) - 2
     ladder = ", ".join(f"{r.pull_off:.7g} at rtol {o.rtol:.0e}" for o, r in solves)
     (o_last, last), (o_prev, prev) = solves[-1], solves[-2]
-    if escalations and _agree(prev, last, o_prev.rtol):
+    if agreements == 2:
         message = (last.message + f"; refined: {ladder}; reported from the solve at rtol "
                    f"{o_last.rtol:.0e}")
         return replace(last, pull_off_error=abs(last.pull_off - prev.pull_off),
@@ -184,4 +222,4 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
 
 
 __all__ = ["solve", "METHODS", "METHOD_NAMES", "SolverOptions", "HistoryOptions", "PointResult",
-           "HISTORY_COLUMNS", "select_method"]
+           "HISTORY_COLUMNS", "select_method", "estimated_periods"]

@@ -101,6 +101,11 @@ NEWTON_ITERATIONS = 6
 MAX_REDOS = 2
 #: Phases that can stop skipping early (``PointResult.skipping_stopped``; "" when none did).
 SKIPPING_STOPS = ("dwell", "start-up", "macro-steps", "multiplier", "tail")
+#: A macro-step stop while ringing (complex or negative multipliers) at least this slowly
+#: decaying dominates is taken for the ringing's, not the fold's: periods are resolved until
+#: it has decayed tenfold, and the macro-steps start again (at most MAX_REANCHORS times).
+RINGING_SLOW = 0.98
+MAX_REANCHORS = 8
 #: Fewer skipped periods than this fraction of the run: the message says why.
 SKIP_TARGET = 0.9
 #: Times the start-up after the kink is retried from a later anchor (N_KINK · 2^j periods on).
@@ -340,6 +345,9 @@ class _EnvelopeRun:
         h = float(H_START)
         mu_first = None
         extensions = 0
+        extended = 0  # periods resolved by the start-up's retries
+        reanchors = 0
+        ring_last = 0.0  # the slowest ringing multiplier |μ| at the last node, if it dominates
         stop = None  # why the macro-steps ended before the fold, if they did
         while True:
             limit = self.over_budget()
@@ -352,6 +360,24 @@ class _EnvelopeRun:
             if room < 2:
                 break
             h = min(h, room)
+            if stop is not None and len(smooth) >= 2:
+                # mid-run stop while a slowly decaying ringing dominates (the fold is a real
+                # multiplier): resolve until it has decayed tenfold, then start again
+                n_last, y_last = smooth[-1]
+                ws.jump(self.t(n_last), y_last)
+                more = max(N_KINK, math.ceil(math.log(0.1) / math.log(ring_last)))
+                reanchors += 1
+                nodes = []
+                for m in (n_last + more - 2, n_last + more - 1, n_last + more):
+                    status = self.resolve_to(self.t(m))
+                    if status is not None:
+                        return self.finish(status)
+                    nodes.append((m, ws.y[:3].copy()))
+                self.skipped_at[nodes[-1][0]] = self.skipped_periods
+                anchor, smooth, h, stop = nodes[-1], [], float(H_START), None
+                rows_at_anchor = len(self.envelope_rows)
+                best_before_tail = (ws.work[K.W_MAXM], ws.work[K.W_TMAXM], ws.work[K.W_AMAXM])
+                continue
             if stop is not None:
                 if extensions >= KINK_EXTENSIONS:
                     break
@@ -359,6 +385,7 @@ class _EnvelopeRun:
                 # more periods from the anchor (ws is still there) and start again
                 more = N_KINK * 2 ** extensions
                 extensions += 1
+                extended += more
                 nodes = []
                 for m in (anchor[0] + more - 2, anchor[0] + more - 1, anchor[0] + more):
                     status = self.resolve_to(self.t(m))
@@ -403,6 +430,8 @@ class _EnvelopeRun:
                 h /= 4.0
                 if h < 2:
                     stop = ("macro-steps", f"{test}; the step cut to {h:.2g} periods")
+                    if ring_last > RINGING_SLOW and reanchors < MAX_REANCHORS:
+                        continue
                     break
                 continue
             mu = np.linalg.eigvals(mono)
@@ -426,6 +455,9 @@ class _EnvelopeRun:
             self.envelope_rows.append((self.t(n_new) + 0.5 * self.T, abar, fbar))
             mu_real = mu[np.abs(mu.imag) < 1e-9].real
             mu_top = mu_real.max() if mu_real.size else -1.0
+            ring_last = float(np.abs(ringing).max()) if ringing.size else 0.0
+            if ring_last <= max(mu_top, 0.0):
+                ring_last = 0.0  # a real multiplier dominates: the stop may be the fold's
             if mu_first is None:
                 mu_first = mu_top
             # the fold: a real multiplier on its way to +1. A slow mode that starts near 1
@@ -439,11 +471,15 @@ class _EnvelopeRun:
                 if h < 2:
                     stop = ("macro-steps", f"the step-size controller asks for {h:.2g} "
                             f"periods (error {err:.3g} x tolerance)")
+                    if ring_last > RINGING_SLOW and reanchors < MAX_REANCHORS:
+                        continue
                     break
+        if reanchors:
+            self.notes.append(f"macro-steps restarted {reanchors}x after resolving a slowly "
+                              "decaying ringing")
         if extensions:
             self.notes.append(f"start-up after the kink retried {extensions}x, "
-                              f"{self.t(anchor[0]) / self.T - self.t(self.n_kink) / self.T:.0f} "
-                              "more periods resolved")
+                              f"{extended} more periods resolved")
         if stop is not None:
             self.pending_stop = (stop[0], stop[1], n0)
         if len(smooth) < 2:
@@ -467,6 +503,8 @@ class _EnvelopeRun:
                 # the periods after the restart node are resolved now, not skipped
                 self.skipped_periods = self.skipped_at.get(n_start, self.skipped_periods)
             status = self.resolve_to(math.inf)
+            if status == Status.TIME_LIMIT:
+                self.judge_stop()
             if status != Status.DETACHED:
                 return self.finish(status)
             if ws.work[K.W_TMAXM] > t_start + 2.0 * self.T:
@@ -490,7 +528,7 @@ class _EnvelopeRun:
         skipped, say why (message, ``skipping_stopped``): the early end of the macro-steps
         and its test, or, without one, where the resolved periods went."""
         ws = self.ws
-        t_det = ws.work[K.W_TDET]
+        t_det = ws.work[K.W_TDET] if math.isfinite(ws.work[K.W_TDET]) else ws.work[K.W_T]
         total = (t_det - self.t_on) / self.T
         skipped = self.skipped_periods + self.dwell_skipped
         if not (total > 0 and skipped < SKIP_TARGET * total):
@@ -500,7 +538,7 @@ class _EnvelopeRun:
             phase, test, n_stop = self.pending_stop
             after = (t_det - self.t(n_stop)) / self.T
             self.record_stop(phase, f"{test} at period {n_stop}, {after:.0f} periods before "
-                             f"detachment; resolved from there ({share})")
+                             f"the end; resolved from there ({share})")
         elif not self.stopped:
             self.record_stop("macro-steps", f"{share}: {self.macro_steps} macro-steps, the "
                              "rest resolved (onset, dwell, kink, tail)")

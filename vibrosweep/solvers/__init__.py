@@ -205,7 +205,7 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
     wall = time.perf_counter() - start
     escalations = len(solves) - 2
     ladder = ", ".join(f"{r.pull_off:.7g} at rtol {o.rtol:.0e}" for o, r in solves)
-    (o_last, last), (o_prev, prev) = solves[-1], solves[-2]
+    (o_last, last), (_, prev) = solves[-1], solves[-2]
     if agreements == 2:
         message = (last.message + f"; refined: {ladder}; reported from the solve at rtol "
                    f"{o_last.rtol:.0e}")

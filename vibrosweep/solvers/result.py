@@ -36,9 +36,11 @@ class SolverOptions:
         Accepted-step budget of one run (status ``step_limit`` past it).
     error_estimate : bool
         Solve a detached run a second time at rtol/10 and atol/10: the difference is the
-        pull-off error estimate, and a jump between the two (the second does not detach, or a
-        difference beyond max(100 rtol, 1e-4)) flags the point ``ill_conditioned``. When the
-        second solve runs out of wall time or steps, the estimate is missing (NaN, not flagged).
+        pull-off error estimate. A difference beyond max(100 rtol, 1e-4) is refined at rtol/100
+        and rtol/1000 before the point is judged (see :func:`vibrosweep.solvers.solve`): it
+        is flagged ``ill_conditioned`` only when the pull-off keeps moving (or the second solve
+        does not detach). When the second solve runs out of wall time or steps, the estimate
+        is missing (NaN, not flagged).
     """
 
     method: str = "auto"
@@ -109,11 +111,12 @@ class PointResult:
     before vibration onset (see :class:`vibrosweep.solvers.dopri5.Workspace`); it is finite
     when ``status`` is ``DETACHED`` and NaN otherwise. pull_off_error is the absolute
     error estimate (NaN when no second solve was made or it ran out of its budget, which the
-    message then says); ill_conditioned says the pull-off jumped between tolerances. periods_skipped counts the vibration periods the cycle-skipping
-    method did not integrate, dwell_skipped those of them in the dwell before unloading;
-    skipping_stopped names the phase of that method which stopped skipping early ("" when
-    none did; :data:`vibrosweep.solvers.envelope.SKIPPING_STOPS`), the message says on what
-    test. n_escalations counts the solves beyond the error estimate's second one that
+    message then says); ill_conditioned says the pull-off kept moving between tolerances.
+    periods_skipped counts the vibration periods the cycle-skipping method did not integrate,
+    dwell_skipped those of them in the dwell before unloading; skipping_stopped names the
+    phase of that method which stopped skipping early ("" when none did;
+    :data:`vibrosweep.solvers.envelope.SKIPPING_STOPS`), the message says on what test.
+    n_escalations counts the solves beyond the error estimate's second one that
     :func:`vibrosweep.solvers.solve` made before judging the point.
     """
 

@@ -1,6 +1,6 @@
 """Work–precision benchmark: cycle skipping ("envelope") vs brute force ("dopri5") vs scipy.
 
-What it measures, per scene (MODEL.md §3, full model):
+What it measures, per scene (docs/model.md §3, full model):
   * a converged reference: brute-force ``dopri5`` at rtol 1e-9, 1e-10, 1e-11, ... until two
     successive pull-offs agree to 7 significant digits (|ΔP|/P < 5e-8), with averaged
     histories (period averages ā(t), F̄_k(t)) kept for the envelope errors. Cached as JSON
@@ -9,7 +9,7 @@ What it measures, per scene (MODEL.md §3, full model):
     detachment); the full history goes to a side file <cache>.<scene>.npz and is what the
     errors are measured against when present, because on the rig scene linear interpolation of
     the decimated history alone is off by ~3e-6 in ā (printed), as large as the errors at 1e-8;
-  * ``dopri5`` and ``envelope`` at rtol 1e-5 … 1e-8 (atol = 1e-3 rtol), each the best wall time
+  * ``dopri5`` and ``envelope`` at rtol 1e-4 … 1e-9 (atol = 1e-3 rtol), each the best wall time
     of N repeats (N = 3, or 1 when a run takes more than 5 s), with ``error_estimate`` off so
     that a row is the cost of ONE solve at that rtol; compile/cache-load time excluded (every
     method is warmed up on a tiny scene first; that time is printed separately). When
@@ -22,7 +22,7 @@ What it measures, per scene (MODEL.md §3, full model):
     to the whole run (marked "~"). Pull-off only where the run completed; a run that "detaches"
     before unloading starts (the reference does not) is marked WRONG and has no pull-off.
 
-Scenes (dimensionless, MODEL.md §2):
+Scenes (dimensionless, docs/model.md §2):
   a "study"          k=0.0774 ζ=0.0317 ṽ0=9.168e-4 α=0.531 F̃_c0=-6.547 r̃=-0.1,
                      t̃_on=50, t̃_u=100, X̃_b=8, f̃=16.62
   b "rig"            REFERENCE_RIG via to_dimensionless, 100 µm, 300 Hz, t̃_on=0, t̃_u=60 s·ω_n
@@ -45,11 +45,18 @@ Columns of the table:
                     relative to max |value| of the reference there
   est.err           package's pull_off_error / P (the rtol vs rtol/10 estimate), if available
   ill               package's ill_conditioned flag, if available
+  skip %            envelope: periods skipped / periods of the run (dwell and macro-steps)
+  stopped           envelope: the phase that stopped skipping early (PointResult.skipping_stopped:
+                    dwell, start-up, macro-steps, multiplier, tail; "fallback" when the whole run
+                    fell back to brute force), "-" when none did; the test is in the notes
+  est. s            wall s of the solve() with the error estimate (both solves)
 Then per scene: the envelope at rtol 1e-6 against the dopri5 row whose pull-off error is closest
 (log scale) to the envelope's, as a time ratio; and envelope vs scipy per unit simulated time.
 
 Run:  /work/venv/bin/python scripts/bench_work_precision.py [--quick] [--scenes a,b,c,d]
           [--cap 30] [--regenerate] [--ref-cache PATH] [--json PATH] [--no-estimate]
+          [--rtols 1e-4,...] [--methods dopri5,envelope] [--no-scipy]
+      or  ... scripts/bench_work_precision.py --corners   (the slow corners of issue 16 only)
 --quick: scenes a and c, rtol 1e-6 and 1e-8, cap 10 s. The full run takes ~15–25 minutes on
 first use (the rig reference is most of it), a few minutes less with the cache. Writes
 bench-cache/work_precision.json and, if matplotlib is importable, bench-cache/work_precision.png
@@ -84,7 +91,7 @@ DEFAULT_REF_CACHE = REPO / "bench-cache" / "work_precision_refs.json"
 DEFAULT_JSON = REPO / "bench-cache" / "work_precision.json"
 
 METHODS = ("dopri5", "envelope")
-RTOLS = (1e-5, 1e-6, 1e-7, 1e-8)
+RTOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
 QUICK_RTOLS = (1e-6, 1e-8)
 ENVELOPE_DEFAULT_RTOL = 1e-6
 SCIPY_RUNS = (("RK45", 1e-6), ("LSODA", 1e-6), ("Radau", 1e-6))
@@ -346,6 +353,9 @@ def bench_method(s, method, rtol, estimate):
             notes.extend(part.strip() for part in est_msg.split(";")[1:]
                          if "ill" in part or "rtol/10" in part)
     notes.append(f"N={len(walls)}")
+    stopped = getattr(r, "skipping_stopped", None)
+    if method == "envelope" and r.method.startswith("envelope(fallback"):
+        stopped = "fallback" + (f" ({stopped})" if stopped else "")
     return base_row(
         s, method, rtol, wall, walls=walls, rhs_evals=r.n_rhs, steps=r.n_steps,
         periods_resolved=r.periods_resolved, periods_skipped=r.periods_skipped,
@@ -356,6 +366,8 @@ def bench_method(s, method, rtol, estimate):
         est_rel=(po_err / abs(r.pull_off) if po_err is not None and math.isfinite(r.pull_off)
                  else None),
         ill_conditioned=ill, estimate_wall_s=est_wall, method_used=r.method,
+        skipping_stopped=stopped if method == "envelope" else None,
+        skip_fraction=(r.periods_skipped / s["periods"] if method == "envelope" else None),
         notes="; ".join(n for n in notes if n))
 
 
@@ -454,10 +466,55 @@ def bench_scipy(s, method, rtol, cap, ppp):
     return row
 
 
+# ---- slow corners (issue 16) -----------------------------------------------------------------
+#: Scenes of the parameter box's corners that were slow at default settings; study parameters,
+#: t̃_on = 5, t̃_u = 20, unless changed. Each is run through ``solve`` at default settings
+#: (auto, rtol 1e-6, with the error estimate) and its pull-off compared with the same method at
+#: rtol 1e-9 (for the resonance corner brute force at rtol 1e-6, 77 s, agrees with that to 4.4e-6).
+CORNERS = {
+    "corner: zeta 1, preload -30, rate -1e-3, f = f_nc 7.81":
+        (dict(zeta=1.0, preload=-30.0, rate=-1e-3), Vibration(8.0, 7.81)),
+    "corner: amplitude 100, f 300, rate -1":
+        (dict(rate=-1.0), Vibration(100.0, 300.0)),
+}
+
+
+def bench_corners(wall_limit):
+    """One row per corner: wall s (with the estimate), status, method, periods skipped, the
+    pull-off against rtol 1e-9 and the message."""
+    print(f"\n{'corner':<52}| {'wall s':>7} | {'status':<10}| {'method':<9}| {'skip %':>6} | "
+          f"{'rel.err P':>9} | message")
+    out = []
+    for name, (changes, vb) in CORNERS.items():
+        p = DimensionlessParameters(**{**STUDY, **changes})
+        pr = Protocol(5.0, 20.0)
+        log(f"[{name}] default settings ...")
+        w0 = time.perf_counter()
+        r = solve(p, pr, vb, SolverOptions(max_wall_seconds=wall_limit))
+        wall = time.perf_counter() - w0
+        ref = math.nan
+        if r.status == Status.DETACHED:
+            log(f"[{name}] rtol 1e-9 ...")
+            ref = solve(p, pr, vb, SolverOptions(method=r.method.split("(")[0], rtol=1e-9,
+                                                 atol=1e-12, error_estimate=False,
+                                                 max_wall_seconds=wall_limit)).pull_off
+        total = ((r.t_final - pr.vibration_on) / vb.period)
+        row = dict(scene=name, wall_s=wall, status=r.status.label, method=r.method,
+                   skip_fraction=r.periods_skipped / total if total > 0 else math.nan,
+                   pull_off=r.pull_off, reference=ref, rel_error=rel(r.pull_off, ref),
+                   message=r.message, load1=os.getloadavg()[0])
+        out.append(row)
+        print(f"{name:<52}| {wall:>7.3g} | {row['status']:<10}| {r.method:<9}| "
+              f"{g(100 * row['skip_fraction'], '.1f'):>6} | {g(row['rel_error'], '+.1e'):>9} | "
+              f"{r.message}", flush=True)
+    return out
+
+
 # ---- output ----------------------------------------------------------------------------------
 HEADER = (f"{'scene':<14}| {'method':<12}| {'rtol':<6}| {'wall s':>9} | {'s/1000 per':>10} | "
           f"{'rhs evals':>10} | {'per resolv':>10} | {'rel.err P':>9} | {'err ā(t)':>8} | "
-          f"{'err F̄k(t)':>9} | {'est.err':>7} | {'ill':<5}| notes")
+          f"{'err F̄k(t)':>9} | {'est.err':>7} | {'ill':<5}| {'est. s':>7} | {'skip %':>6} | "
+          f"{'stopped':<11}| notes")
 
 
 def g(x, fmt):
@@ -469,10 +526,14 @@ def fmt_row(r):
     wall = ("~" if r.get("extrapolated") else "") + g(r["wall_s"], ".3g")
     per = ("~" if r.get("extrapolated") else "") + g(r["s_per_1000_periods"], ".3g")
     ill = "-" if r.get("ill_conditioned") is None else ("YES" if r["ill_conditioned"] else "no")
+    envelope = r.get("skip_fraction") is not None
+    skip = g(100 * r["skip_fraction"], ".1f") if envelope else ""
+    stopped = (r.get("skipping_stopped") or "-") if envelope else ""
     return (f"{r['scene']:<14}| {r['method']:<12}| {r['rtol']:<6.0e}| {wall:>9} | {per:>10} | "
             f"{r['rhs_evals']:>10} | {g(r['periods_resolved'], '.0f'):>10} | "
             f"{g(r['rel_error'], '+.1e'):>9} | {g(r['err_abar'], '.1e'):>8} | "
             f"{g(r['err_fbar'], '.1e'):>9} | {g(r.get('est_rel'), '.1e'):>7} | {ill:<5}| "
+            f"{g(r.get('estimate_wall_s'), '.3g'):>7} | {skip:>6} | {stopped:<11}| "
             f"{r['notes']}")
 
 
@@ -600,9 +661,25 @@ def main(argv=None):
     ap.add_argument("--rtols", default=None,
                     help="comma-separated tolerances, e.g. 1e-4,1e-5,1e-6 (default 1e-5..1e-8)")
     ap.add_argument("--no-scipy", action="store_true", help="skip the scipy baselines")
+    ap.add_argument("--corners", action="store_true",
+                    help="only the slow corners of issue 16 (default settings, with estimate)")
+    ap.add_argument("--corner-wall", type=float, default=120.0,
+                    help="wall limit of one corner point [s]")
+    ap.add_argument("--methods", default=",".join(METHODS),
+                    help="comma-separated, from dopri5,envelope (default both)")
     ap.add_argument("--no-estimate", action="store_true",
                     help="skip the extra solve() with error_estimate for pull_off_error")
     a = ap.parse_args(argv)
+    if a.corners:
+        print(f"code: {code_version()}; load average at start: {os.getloadavg()[0]:.2f}")
+        solve(*TINY, options("envelope", 1e-6))  # compile / load the kernels
+        rows = bench_corners(a.corner_wall)
+        a.json.parent.mkdir(parents=True, exist_ok=True)
+        path = a.json.with_name(a.json.stem + "_corners.json")
+        path.write_text(json.dumps(clean(dict(
+            date=datetime.datetime.now().isoformat(timespec="seconds"), rows=rows)), indent=1))
+        print(f"wrote {path}")
+        return
     cap = a.cap if a.cap is not None else (10.0 if a.quick else 30.0)
     keys = (a.scenes.split(",") if a.scenes else (["a", "c"] if a.quick else ["a", "b", "c", "d"]))
     rtols = QUICK_RTOLS if a.quick else RTOLS
@@ -625,7 +702,7 @@ def main(argv=None):
           f"error_estimate option: {HAS_ESTIMATE_OPTION}")
 
     log("warm-up on a tiny scene ...")
-    warm = warm_up(METHODS)
+    warm = warm_up(tuple(m for m in a.methods.split(",") if m))
     for m, w in warm.items():
         print(f"warm-up {m:<9}: first call {w['first_s']:.2f} s, second {w['second_s']:.3f} s "
               f"-> compile/cache load ~{w['compile_s']:.2f} s (excluded from all timings)")
@@ -671,8 +748,9 @@ def main(argv=None):
         rows.append(r)
         print(fmt_row(r), flush=True)
 
+    methods = tuple(m for m in a.methods.split(",") if m)
     for s in scenes:
-        for m in METHODS:
+        for m in methods:
             for rtol in rtols:
                 log(f"[{s['name']}] {m} rtol {rtol:.0e} ...")
                 emit(bench_method(s, m, rtol, estimate=not a.no_estimate))

@@ -57,7 +57,6 @@ from __future__ import annotations
 
 import csv
 import difflib
-import json
 import math
 import tomllib
 from dataclasses import dataclass, field

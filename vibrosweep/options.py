@@ -44,9 +44,11 @@ class SolverOptions:
         Accepted-step budget of one run (status ``step_limit`` past it).
     error_estimate : bool
         Solve a detached run a second time at rtol/10 and atol/10: the difference is the
-        pull-off error estimate, and a jump between the two (the second does not detach, or a
-        difference beyond max(100 rtol, 1e-4)) flags the point ``ill_conditioned``. When the
-        second solve runs out of wall time or steps, the estimate is missing (NaN, not flagged).
+        pull-off error estimate. A difference beyond max(100 rtol, 1e-4) is refined at rtol/100
+        and rtol/1000 before the point is judged (see :func:`vibrosweep.solvers.solve`): it
+        is flagged ``ill_conditioned`` only when the pull-off keeps moving (or the second solve
+        does not detach). When the second solve runs out of wall time or steps, the estimate
+        is missing (NaN, not flagged).
     """
 
     method: str = "auto"

@@ -57,6 +57,12 @@ POINT_VARIABLES = (
     PointVariable("dwell_skipped", "f8", "1",
                   "periods of the dwell skipped once its periodic state was reached (of "
                   "periods_skipped)"),
+    PointVariable("skipping_stopped", "i1", "1",
+                  "phase in which cycle skipping stopped early (see flag_meanings; 0: it did "
+                  "not, or the method does not skip)"),
+    PointVariable("n_escalations", "i8", "1",
+                  "solves beyond the error estimate's second one made before judging the "
+                  "point (at rtol/100, rtol/1000)"),
     PointVariable("method", "i1", "1",
                   "integration method that produced the result (see flag_meanings)"),
     PointVariable("shared", "i1", "1",
@@ -83,6 +89,11 @@ _METHOD_MEANINGS = "other dopri5 rosenbrock envelope envelope_fallback_dopri5 " 
                    "envelope_no_vibration_dopri5"
 
 
+#: Codes of ``skipping_stopped``: the phases of the cycle-skipping method in the order of
+#: :data:`vibrosweep.solvers.envelope.SKIPPING_STOPS` (kept in step by a test); 0: none.
+SKIPPING_STOP_CODES = {"dwell": 1, "start-up": 2, "macro-steps": 3, "multiplier": 4, "tail": 5}
+
+
 def variable_attrs(var: PointVariable) -> dict:
     """Extra attributes of a variable (the flags of ``status`` and ``method``)."""
     if var.name == "status":
@@ -91,6 +102,10 @@ def variable_attrs(var: PointVariable) -> dict:
         return {"comment": "NaN where the grid has no amplitude-0 point of the same scene, or "
                            "where either pull-off is not defined (see status); filled in once "
                            "the points are stored"}
+    if var.name == "skipping_stopped":
+        return {"flag_values": list(range(len(SKIPPING_STOP_CODES) + 1)),
+                "flag_meanings": " ".join(["none", *(name.replace("-", "_")
+                                                     for name in SKIPPING_STOP_CODES)])}
     if var.name == "method":
         return {"flag_values": list(range(len(METHOD_CODES) + 1)),
                 "flag_meanings": _METHOD_MEANINGS}
@@ -123,6 +138,8 @@ def point_values(result: PointResult, scales=None, vibration_on: float = 0.0,
         "periods_resolved": result.periods_resolved,
         "periods_skipped": result.periods_skipped,
         "dwell_skipped": result.dwell_skipped,
+        "skipping_stopped": SKIPPING_STOP_CODES.get(result.skipping_stopped, 0),
+        "n_escalations": result.n_escalations,
         "method": METHOD_CODES.get(result.method, 0),
         "shared": int(shared),
     }

@@ -4,7 +4,6 @@ load cell would record them, the figures, the output file, and one test per exit
 from __future__ import annotations
 
 import json
-import math
 
 import h5py
 import numpy as np

@@ -44,3 +44,10 @@ def test_physical_messages_say_seconds_and_millinewtons():
     assert f"pull-off {18.5 * scales.force * 1e3:.6g} mN (18.5 in units of F_r)" in text
     assert physical_message("contact lost at t = 0.230239, before", None) == (
         "contact lost at t = 0.230239, before")
+
+
+def test_skipping_stop_codes_follow_the_envelope_method_s_phases():
+    from vibrosweep.output import SKIPPING_STOP_CODES
+    from vibrosweep.solvers.envelope import SKIPPING_STOPS
+    assert list(SKIPPING_STOP_CODES) == list(SKIPPING_STOPS)
+    assert sorted(SKIPPING_STOP_CODES.values()) == list(range(1, len(SKIPPING_STOPS) + 1))

@@ -46,7 +46,7 @@ class Workspace:
 
     The one-period moving average M(t̃) = (1/T̃) ∫_{t̃−T̃}^{t̃} F̃_k dt̃ (and that of ã) is defined
     at every t̃ ≥ t̃_on, also within the first period of vibration: before vibration onset the
-    sphere sits at rest at the preload (MODEL.md §3: the run starts from the fully relaxed
+    sphere sits at rest at the preload (docs/model.md §3: the run starts from the fully relaxed
     state, an exact equilibrium; the protocol holds it there during the relaxation wait), so
     a window that reaches back before t̃_on is completed with that constant rest state,
     F̃_k = F̃_c0 and ã = ã0. This is what a load cell read through a one-period moving average

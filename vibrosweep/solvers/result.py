@@ -4,9 +4,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from ..status import Status
-
 from ..options import HISTORY_MODES, METHOD_NAMES, HistoryOptions, SolverOptions  # noqa: F401
+from ..status import Status
 
 
 #: Columns of the history arrays, with units and long names, per mode.
@@ -32,8 +31,13 @@ class PointResult:
     before vibration onset (see :class:`vibrosweep.solvers.dopri5.Workspace`); it is finite
     when ``status`` is ``DETACHED`` and NaN otherwise. pull_off_error is the absolute
     error estimate (NaN when no second solve was made or it ran out of its budget, which the
-    message then says); ill_conditioned says the pull-off jumped between tolerances. periods_skipped counts the vibration periods the cycle-skipping
-    method did not integrate, dwell_skipped those of them in the dwell before unloading.
+    message then says); ill_conditioned says the pull-off kept moving between tolerances.
+    periods_skipped counts the vibration periods the cycle-skipping method did not integrate,
+    dwell_skipped those of them in the dwell before unloading; skipping_stopped names the
+    phase of that method which stopped skipping early ("" when none did;
+    :data:`vibrosweep.solvers.envelope.SKIPPING_STOPS`), the message says on what test.
+    n_escalations counts the solves beyond the error estimate's second one that
+    :func:`vibrosweep.solvers.solve` made before judging the point.
     """
 
     status: Status
@@ -57,6 +61,8 @@ class PointResult:
     periods_skipped: float = 0.0
     dwell_skipped: float = 0.0
     macro_steps: int = 0
+    skipping_stopped: str = ""
+    n_escalations: int = 0
     wall_time: float = 0.0
     method: str = ""
     history: dict | None = field(default=None, compare=False, repr=False)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import threading
 import time
 import warnings
@@ -167,12 +168,17 @@ def watch_parent(parent_pid: int) -> None:
     ``os.getppid()`` every :data:`WATCHDOG_INTERVAL` s with its value at start: a child is
     re-parented when its parent dies, whatever killed it. Where the worker is not the direct
     child of ``parent_pid`` (another start method) it checks that ``parent_pid`` still
-    exists instead. Does nothing in the sweep's own process.
+    exists instead. The worker also ignores SIGINT: a terminal's Ctrl-C reaches the whole
+    process group, and the sweep's process is the one that acts on it. Does nothing in the
+    sweep's own process.
     """
     global _watchdog_started
     if _watchdog_started or os.getpid() == parent_pid:
         return
     _watchdog_started = True
+    # a terminal's Ctrl-C reaches the whole process group: the sweep's process acts on it
+    # (stores what it has, ends the workers); a worker would only print a traceback
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     direct = os.getppid() == parent_pid
     start_ppid = os.getppid()
 

@@ -208,6 +208,8 @@ class ResultStore:
         self._reserve_fd: int | None = None  # a second descriptor, only to reserve space
         self._damaged = False
         self._buffer: io.BytesIO | None = None  # the bytes of an in-memory store
+        self._dsets: dict | None = None  # name -> h5py Dataset of this node, looked up once
+        self._histories: set | None = None  # names of the stored histories, read once
 
     def group(self, name: str) -> "ResultStore":
         """The store of the model group ``name``: the same file, its own variables and
@@ -451,6 +453,7 @@ class ResultStore:
                         if index is not None and all(sl.start <= i < sl.stop
                                                      for i, sl in zip(index, box)):
                             del histories[name]
+                            self._history_names(file).discard(name)
                 for name, value in scalars.items():
                     if name != "status":
                         file[name][box] = value
@@ -483,43 +486,91 @@ class ResultStore:
         lo, hi = indices.min(axis=0), indices.max(axis=0) + 1
         box = tuple(slice(int(a), int(b)) for a, b in zip(lo, hi))
         at = tuple((indices - lo).T)
-        status = file["status"][box]
+        shape = tuple(int(n) for n in hi - lo)
+        if int(np.prod(shape)) == len(prepared):  # the batch fills its box: nothing to read
+            self._write_full_box(file, prepared, box, at, shape)
+            return
+        dsets = self._node_datasets(file)
+        status = dsets["status"][box]
         if (status[at] != 0).any():  # a rewrite: the points are not done while they change
             status[at] = 0
-            file["status"][box] = status
+            dsets["status"][box] = status
             file.file.flush()
         for index, _, history, history_attrs in prepared:
-            group = f"{HISTORIES}/{history_name(index)}"
             if history:
                 self._write_history(file, index, history, history_attrs or {})
-            elif group in file:
-                del file[group]  # a history of an earlier run of this point would be stale
-        for name in self.variables:
+            else:
+                self._drop_stale_history(file, index)
+        for name, dset in dsets.items():
             if name == "status":
                 continue
-            dset = file[name]
             slab = dset[box]
             slab[at] = [p[1][name] for p in prepared]
             dset[box] = slab
         file.file.flush()  # everything else (raw data, the histories' metadata) reaches the OS
         status[at] = [p[1]["status"] for p in prepared]
-        file["status"][box] = status
+        dsets["status"][box] = status
+        file.file.flush()
+
+    def _node_datasets(self, file) -> dict:
+        """The node's datasets by name (h5py's lookup by name costs ~0.1 ms; a batch makes
+        one per variable)."""
+        if self._dsets is None:
+            self._dsets = {name: file[name] for name in self.variables}
+        return self._dsets
+
+    def _history_names(self, file) -> set:
+        if self._histories is None:
+            group = file.get(HISTORIES)
+            self._histories = set(group) if group is not None else set()
+        return self._histories
+
+    def _drop_stale_history(self, file, index) -> None:
+        """Delete the history an earlier run left at ``index`` (it would be stale)."""
+        name = history_name(index)
+        names = self._history_names(file)
+        if name in names:
+            del file[f"{HISTORIES}/{name}"]
+            names.discard(name)
+
+    def _write_full_box(self, file, prepared, box, at, shape) -> None:
+        """:meth:`_write_slab` for a batch whose points fill their bounding box: each
+        variable is written once, without reading the slab first."""
+        dsets = self._node_datasets(file)
+        if (dsets["status"][box] != 0).any():  # a rewrite: not done while they change
+            dsets["status"][box] = np.zeros(shape, np.int8)
+            file.file.flush()
+        for index, _, history, history_attrs in prepared:
+            if history:
+                self._write_history(file, index, history, history_attrs or {})
+            else:
+                self._drop_stale_history(file, index)
+        for name, dset in dsets.items():
+            if name == "status":
+                continue
+            slab = np.empty(shape, self.variables[name].dtype)
+            slab[at] = [p[1][name] for p in prepared]
+            dset[box] = slab
+        file.file.flush()
+        status = np.empty(shape, self.variables["status"].dtype)
+        status[at] = [p[1]["status"] for p in prepared]
+        dsets["status"][box] = status
         file.file.flush()
 
     def _write_point(self, file, index, scalars, history, history_attrs) -> None:
-        if file["status"][index] != 0:  # a rewrite: the point is not done while it changes
-            file["status"][index] = 0
+        dsets = self._node_datasets(file)
+        if dsets["status"][index] != 0:  # a rewrite: the point is not done while it changes
+            dsets["status"][index] = 0
             file.file.flush()
-        group = f"{HISTORIES}/{history_name(index)}"
         if history:
             self._write_history(file, index, history, history_attrs or {})
-        elif group in file:
-            del file[group]  # a history of an earlier run of this point would be stale
+        else:
+            self._drop_stale_history(file, index)  # a history of an earlier run: stale
         for name, value in scalars.items():
             if name != "status":
-                file[name][index] = value
+                dsets[name][index] = value
         file.file.flush()  # everything else (raw data, the history's metadata) reaches the OS
-        file["status"][index] = scalars["status"]
+        dsets["status"][index] = scalars["status"]
         file.file.flush()
 
     def _write_history(self, file, index, history, history_attrs) -> None:
@@ -538,6 +589,7 @@ class ResultStore:
         if name in parent:
             del parent[name]  # HDF5 does not reclaim the space: rewrites grow the file
         group = parent.create_group(name)
+        self._history_names(file).add(name)
         for k, axis in enumerate(self.axes):
             group.attrs[f"{axis.name}_index"] = np.int64(index[k])
             group.attrs[axis.name] = np.float64(axis.values[index[k]])

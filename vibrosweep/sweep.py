@@ -248,10 +248,21 @@ def _run_outcome_chunk(chunk: Sequence[Task], specs, params, protocol, options, 
                                   history, scales, study)) for task in chunk]
 
 
+#: Most points per chunk: 8, so that results arrive (and are stored) steadily; 64 for runs of
+#: at least :data:`LARGE_RUN_PER_WORKER` points per worker, where the one writing process
+#: would otherwise bound the run (its CPU per point: 0.29 ms in batches of 8, 0.066 ms in
+#: batches of 64, scripts/bench_writer.py).
+MAX_CHUNK, MAX_CHUNK_LARGE = 8, 64
+LARGE_RUN_PER_WORKER = 1024
+
+
 def chunk_size(n_tasks: int, jobs: int) -> int:
-    """Points per chunk: about four chunks per worker, at most 8 points each, so that results
-    arrive (and are stored) steadily while per-call overhead stays small."""
-    return max(1, min(8, math.ceil(n_tasks / (4 * max(1, jobs)))))
+    """Points per chunk: about four chunks per worker, at most :data:`MAX_CHUNK` points each
+    (:data:`MAX_CHUNK_LARGE` for large runs), so that results arrive steadily while the
+    per-call and per-write overheads stay small."""
+    jobs = max(1, jobs)
+    cap = MAX_CHUNK_LARGE if n_tasks >= LARGE_RUN_PER_WORKER * jobs else MAX_CHUNK
+    return max(1, min(cap, math.ceil(n_tasks / (4 * jobs))))
 
 
 def chunked(tasks: Sequence, jobs: int) -> list[list]:

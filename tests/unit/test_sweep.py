@@ -26,17 +26,20 @@ def test_chunks_are_built_one_at_a_time():
     tasks = CountingSequence(1000)
     chunks = iter_chunks(tasks, jobs=2)
     first = next(chunks)
-    assert len(first) == chunk_size(1000, 2) == 8
+    assert len(first) == chunk_size(1000, 2) == 8  # below the large-run size
     assert tasks.built == 8  # nothing else made yet
     rest = list(chunks)
     assert sum(map(len, rest)) + 8 == 1000 and tasks.built == 1000
 
 
 def test_chunk_size_is_about_four_chunks_per_worker_and_at_most_8():
-    for n, jobs in ((1, 1), (7, 2), (33, 2), (10**6, 64)):
+    for n, jobs in ((1, 1), (7, 2), (33, 2), (2047, 2)):
         size = chunk_size(n, jobs)
         assert 1 <= size <= 8
         assert size == max(1, min(8, math.ceil(n / (4 * jobs))))
+    # large runs (>= 1024 points per worker): chunks of up to 64, still >= 4 per worker
+    assert chunk_size(2048, 2) == 64 and chunk_size(10**6, 64) == 64
+    assert chunk_size(1024 * 64, 64) == 64
     assert chunked(list(range(10)), 1) == [[0, 1, 2], [3, 4, 5], [6, 7, 8], [9]]
 
 

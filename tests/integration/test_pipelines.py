@@ -198,10 +198,10 @@ def test_the_vibration_gain_is_the_pull_off_over_the_no_vibration_pull_off(tmp_p
 
 def test_small_runs_advance_point_by_point():
     """The bar and the file advance per point for runs of up to 16 points per worker (a
-    24-point run on 2 workers went in chunks of 3 and looked hung); larger runs keep chunks
-    of up to 8 for throughput."""
+    24-point run on 2 workers went in chunks of 3 and looked hung); larger runs keep the
+    sweep's chunks (up to 8, up to 64 from 1024 points per worker) for throughput."""
     assert _chunk_size(24, 2) == 1 and _chunk_size(32, 2) == 1
-    assert _chunk_size(10_000, 2) == 8
+    assert _chunk_size(1000, 2) == 8 and _chunk_size(10_000, 2) == 64
 
 
 def test_fit_quiet_keeps_stdout_for_data_and_stderr_empty(tmp_path):

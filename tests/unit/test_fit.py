@@ -153,6 +153,36 @@ def test_fixed_parameters_are_not_fitted():
     assert values["modulus"] == TRUTH["modulus"]
 
 
+def _fitted_scale(name, x):
+    return np.asarray(x) if name == "alpha" else np.log(x)
+
+
+def test_the_bootstrap_keeps_its_replicates():
+    """The bootstrap returns each converged refit as a full parameter set (SI): its intervals
+    are the replicates' percentiles, and the first replicate is the refit of the first
+    resample the seed draws (redone here by hand)."""
+    s = law_samples(np.random.default_rng(2))
+    values, _, _, scale, *_ = F.fit_law(s, R, {}, START)
+    used = list(range(6))
+    ci, n_ok, reps = F._bootstrap(s, used, R, {}, values, scale, 30, 7, 2000, F.PARAMETERS)
+    assert reps.shape == (n_ok, 4) and n_ok >= 25 and np.all(reps > 0)
+    for k, name in enumerate(F.PARAMETERS):
+        lo, hi = np.percentile(_fitted_scale(name, reps[:, k]), [2.5, 97.5])
+        assert _fitted_scale(name, ci[name]) == pytest.approx([lo, hi], rel=1e-12)
+    pick = np.random.default_rng(7).choice(used, size=len(used), replace=True)
+    resample = F.Samples.concatenate(s.subset(s.test == i) for i in pick)
+    assert len(set(pick.tolist())) >= 2 and np.ptp(np.log10(resample.speed)) > 1  # not skipped
+    first, *_ = F.fit_law(resample, R, {}, values, 2000, scale)
+    assert reps[0] == pytest.approx([first[n] for n in F.PARAMETERS], rel=1e-12)
+
+    fixed = {"modulus": TRUTH["modulus"], "work_of_adhesion": TRUTH["work_of_adhesion"]}
+    _, n_fixed, held = F._bootstrap(s, used, R, fixed, {**values, **fixed}, scale, 12, 7, 2000,
+                                    ("v0", "alpha"))
+    assert held.shape == (n_fixed, 4)
+    assert np.all(held[:, 0] == TRUTH["modulus"]) and np.all(held[:, 1] == TRUTH["work_of_adhesion"])
+    assert np.ptp(held[:, 2]) > 0
+
+
 def test_a_law_without_rate_dependence_does_not_converge():
     """Δγ_eff independent of the speed: α runs to its bound, an error, never a fit."""
     rng = np.random.default_rng(0)
@@ -305,6 +335,42 @@ def campaign_for(tmp_path, test_extra="", campaign_extra=""):
 
 def read_one(c):
     return read_test(c.tests[0], c.pixel_size, c.radius)
+
+
+def test_the_fingerprint_follows_the_data_bytes_and_the_settings_not_the_paths(tmp_path):
+    """campaign_fingerprint: one changed byte of a data file, or one changed [fit] setting,
+    changes it; the campaign's name and where it lies do not."""
+    import shutil
+    from dataclasses import replace
+
+    from vibrosweep.characterisation import campaign_fingerprint
+    t, a, f = good_columns()
+    data = write_csv(tmp_path / "a.csv", t, a, f)
+    c = campaign_for(tmp_path)
+    first = campaign_fingerprint(c)
+    assert first.startswith("sha256:") and len(first) == 7 + 64
+    assert campaign_fingerprint(campaign_for(tmp_path)) == first  # deterministic
+
+    raw = bytearray(data.read_bytes())
+    i = raw.index(b"\n", raw.index(b"\n") + 1) - 1   # the last digit of the first data row
+    original = raw[i]
+    raw[i] = ord("7") if original != ord("7") else ord("8")
+    data.write_bytes(bytes(raw))
+    assert campaign_fingerprint(c) != first
+    raw[i] = original
+    data.write_bytes(bytes(raw))
+    assert campaign_fingerprint(c) == first
+
+    assert campaign_fingerprint(replace(c, fit=replace(c.fit, bootstrap=7))) != first
+    assert campaign_fingerprint(replace(c, pixel_size=1e-6)) != first
+    assert campaign_fingerprint(replace(c, name="sphere B")) == first
+    moved = tmp_path / "elsewhere"
+    moved.mkdir()
+    shutil.copy(data, moved / "a.csv")
+    assert campaign_fingerprint(campaign_for(moved)) == first
+    (moved / "a.csv").unlink()
+    with pytest.raises(CampaignError, match=r"a.csv: cannot read the data file \(tests\[0\]"):
+        campaign_fingerprint(campaign_for(moved))
 
 
 def test_good_csv_reads_to_si_and_the_models_force_sign(tmp_path):

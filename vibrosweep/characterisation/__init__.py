@@ -11,13 +11,19 @@ Typical use::
     campaign = load_campaign("configs/campaign/campaign.toml")
     result = calibrate(campaign)
     result.value("v0"), result.estimates["alpha"].ci
+    result.bootstrap_replicates            # (converged resamples, 4) parameter sets [SI]
+
+The fit file (``vibrosweep fit --write-ensemble``) and draws from it are
+:mod:`vibrosweep.ensemble`; :func:`.report.ensemble_from_fit` makes its
+:class:`~vibrosweep.ensemble.Ensemble` from a result without a file.
 """
 from __future__ import annotations
 
 from dataclasses import replace
 
 from .campaign import (Campaign, CampaignError, FitSettings, SynthSettings, TestData, TestSpec,
-                       campaign_from_dict, load_campaign, read_campaign_data, read_test)
+                       campaign_fingerprint, campaign_from_dict, load_campaign,
+                       read_campaign_data, read_test)
 from .fit import (DataError, Estimate, FitError, FitResult, TestInput, crack_speed,
                   effective_work_of_adhesion, fit_campaign, fit_jkr, gent_schultz, jkr_force)
 
@@ -58,6 +64,6 @@ def with_settings(campaign: Campaign, **changes) -> Campaign:
 
 __all__ = ["Campaign", "CampaignError", "DataError", "Estimate", "FitError", "FitResult",
            "FitSettings", "SynthSettings", "TestData", "TestInput", "TestSpec", "calibrate",
-           "campaign_from_dict", "crack_speed", "effective_work_of_adhesion", "fit_campaign",
+           "campaign_fingerprint", "campaign_from_dict", "crack_speed", "effective_work_of_adhesion", "fit_campaign",
            "fit_jkr", "gent_schultz", "jkr_force", "load_campaign", "read_campaign_data",
            "read_test", "fit_inputs", "with_settings"]

@@ -39,10 +39,12 @@ from __future__ import annotations
 
 import csv
 import difflib
+import hashlib
+import json
 import math
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from decimal import Decimal
 from pathlib import Path
 
@@ -798,3 +800,53 @@ def read_test(spec: TestSpec, pixel_size: float | None = None,
 def read_campaign_data(campaign: Campaign) -> list[TestData]:
     """Read and check every test of a campaign (see :func:`read_test`)."""
     return [read_test(spec, campaign.pixel_size, campaign.radius) for spec in campaign.tests]
+
+
+# ---------------------------------------------------------------------------- the fingerprint
+#: Bumped when what :func:`campaign_fingerprint` covers changes (old fingerprints then differ).
+FINGERPRINT_VERSION = 1
+
+
+def fingerprint_document(campaign: Campaign) -> dict:
+    """What :func:`campaign_fingerprint` hashes: the campaign's resolved settings (SI) and the
+    SHA-256 of each test's data file bytes, as a JSON-ready dict.
+
+    Covered: the sphere radius, the fixed E*_0 and Δγ0 and the pixel size (null when not
+    given), every ``[fit]`` setting (after command-line overrides such as ``--bootstrap``),
+    and per test, in the campaign's order: id, rate, columns, units, force sign, HDF5 group,
+    selected test id and the data file's SHA-256. Not covered: the campaign's name, its path
+    and the data files' paths (moving or renaming a campaign keeps its fingerprint), and
+    ``[synth]`` (it does not enter the fit). Raises CampaignError if a data file cannot be
+    read.
+    """
+    digests: dict[Path, str] = {}
+    tests = []
+    for spec in campaign.tests:
+        path = Path(spec.file)
+        if path not in digests:
+            try:
+                digests[path] = hashlib.sha256(path.read_bytes()).hexdigest()
+            except OSError as exc:
+                raise CampaignError(f"{path}: cannot read the data file ({spec.key}.file): "
+                                    f"{exc.strerror or exc}") from None
+        tests.append({"id": spec.id, "rate_m_per_s": spec.rate,
+                      "columns": dict(spec.layout.columns), "units": dict(spec.layout.units),
+                      "force_sign": spec.layout.force_sign, "group": spec.group,
+                      "select": spec.select, "data_sha256": digests[path]})
+    fit = asdict(campaign.fit)
+    fit["speed_range_um_per_s"] = list(fit["speed_range_um_per_s"])
+    return {"fingerprint_version": FINGERPRINT_VERSION,
+            "campaign": {"radius_m": campaign.radius, "modulus_Pa": campaign.modulus,
+                         "work_of_adhesion_J_per_m2": campaign.work_of_adhesion,
+                         "pixel_size_m": campaign.pixel_size},
+            "fit": fit, "tests": tests}
+
+
+def campaign_fingerprint(campaign: Campaign) -> str:
+    """``"sha256:<64 hex digits>"``: the SHA-256 of :func:`fingerprint_document` written as
+    canonical JSON (keys sorted, no spaces, ASCII; floats as Python's shortest repr). Two fits
+    with the same fingerprint had the same inputs; one changed byte in a data file, or one
+    changed setting, changes it."""
+    text = json.dumps(fingerprint_document(campaign), sort_keys=True, separators=(",", ":"),
+                      ensure_ascii=True, allow_nan=False)
+    return "sha256:" + hashlib.sha256(text.encode("ascii")).hexdigest()

@@ -554,6 +554,10 @@ class FitResult:
     of the samples; tests: :class:`TestSummary` per test; covariance on the fitted scale
     (ln E*_0, ln Δγ0, ln v0, α; free parameters only, in the order of ``free``);
     heterogeneity_p: p-value of the tests' mean residuals agreeing; notes: what was left out.
+    bootstrap_replicates: the bootstrap's refits that converged (``bootstrap_ok`` rows), each a
+    full parameter set in SI, columns in the order of :data:`PARAMETERS` (E*_0 [Pa],
+    Δγ0 [J/m²], v0 [m/s], α [-]; fixed parameters at their held value); bootstrap_seed: the
+    seed that drew the resamples. ``ci_bootstrap`` is their 2.5–97.5 % percentile range.
     """
 
     estimates: dict
@@ -572,6 +576,9 @@ class FitResult:
     free: tuple[str, ...]
     bootstrap_requested: int = 0
     bootstrap_ok: int = 0
+    bootstrap_replicates: np.ndarray = field(
+        default_factory=lambda: np.empty((0, len(PARAMETERS))))
+    bootstrap_seed: int = 0
     heterogeneity_p: float = math.nan
     nfev: int = 0
     message: str = ""
@@ -875,10 +882,10 @@ def fit_campaign(tests, sphere_radius: float, *, modulus: float | None = None,
         lo_t, hi_t = theta[k] - tq * se[k], theta[k] + tq * se[k]
         ci[nm] = (_from_theta(nm, lo_t), _from_theta(nm, hi_t))
 
-    boot_ci, n_ok = {}, 0
+    boot_ci, n_ok, replicates = {}, 0, np.empty((0, len(PARAMETERS)))
     if bootstrap > 0 and len(used_tests) >= 2:
-        boot_ci, n_ok = _bootstrap(samples, used_tests, sphere_radius, fixed, values, scale,
-                                   bootstrap, seed, max_evaluations, free)
+        boot_ci, n_ok, replicates = _bootstrap(samples, used_tests, sphere_radius, fixed, values,
+                                               scale, bootstrap, seed, max_evaluations, free)
         if n_ok < bootstrap:
             notes.append(f"bootstrap over tests: {bootstrap - n_ok} of {bootstrap} resamples "
                          "gave no fit (too few distinct tests or speeds) and were skipped")
@@ -899,7 +906,8 @@ def fit_campaign(tests, sphere_radius: float, *, modulus: float | None = None,
                      residual_scale=_mad(resid), loss_scale=scale, speed_range=(speed_min, speed_max),
                      tests=[TestSummary(**s) for s in summaries], covariance=cov, free=free,
                      bootstrap_requested=bootstrap if len(used_tests) >= 2 else 0,
-                     bootstrap_ok=n_ok, heterogeneity_p=het_p, nfev=nfev,
+                     bootstrap_ok=n_ok, bootstrap_replicates=replicates, bootstrap_seed=seed,
+                     heterogeneity_p=het_p, nfev=nfev,
                      message=str(result.message), notes=notes, sphere_radius=sphere_radius)
 
 
@@ -911,7 +919,12 @@ def _speeds(samples: Samples) -> str:
 
 def _bootstrap(samples, used_tests, sphere_radius, fixed, values, scale, replicates, seed,
                max_evaluations, free):
-    """Percentile 95 % intervals from refits on tests resampled with replacement."""
+    """Percentile 95 % intervals from refits on tests resampled with replacement.
+
+    Returns (intervals: name -> (low, high) [SI], the number of resamples that gave a fit,
+    replicates): ``replicates`` is an array (that number, 4) of the refits' full parameter
+    sets in SI, columns in the order of :data:`PARAMETERS` (fixed parameters at their held
+    value), rows in the order of the resamples. The intervals need at least 10 fits."""
     rng = np.random.default_rng(seed)
     by_test = {i: samples.subset(samples.test == i) for i in used_tests}
     draws = []
@@ -926,12 +939,13 @@ def _bootstrap(samples, used_tests, sphere_radius, fixed, values, scale, replica
             v, *_ = fit_law(s, sphere_radius, fixed, values, max_evaluations, scale)
         except (FitError, ValueError, FloatingPointError):
             continue
-        draws.append([_log_theta(n, v[n]) for n in free])
+        draws.append([float(v[n]) for n in PARAMETERS])
+    replicates = np.asarray(draws, dtype=float).reshape(len(draws), len(PARAMETERS))
     if len(draws) < 10:
-        return {}, len(draws)
-    draws = np.asarray(draws)
+        return {}, len(draws), replicates
     out = {}
-    for k, nm in enumerate(free):
-        lo, hi = np.percentile(draws[:, k], [2.5, 97.5])
+    for nm in free:
+        theta = np.array([_log_theta(nm, x) for x in replicates[:, PARAMETERS.index(nm)]])
+        lo, hi = np.percentile(theta, [2.5, 97.5])
         out[nm] = (_from_theta(nm, lo), _from_theta(nm, hi))
-    return out, len(draws)
+    return out, len(draws), replicates

@@ -9,17 +9,17 @@ Both are plain click commands; the ``vibrosweep`` group adds them with ``main.ad
 """
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import click
 
 from .version import __version__
-from .characterisation import (CampaignError, FitError, calibrate, load_campaign,
-                               read_campaign_data, with_settings)
+from .characterisation import (CampaignError, FitError, calibrate, campaign_fingerprint,
+                               load_campaign, read_campaign_data, with_settings)
 from .characterisation.campaign import SynthSettings
 from .config import ConfigError, load_config
+from .ensemble import EnsembleError, ensemble_json, write_ensemble
 
 
 class FitBadInput(click.ClickException):
@@ -75,15 +75,21 @@ def _truth(campaign):
 @click.option("--method", type=click.Choice(["joint", "two_step"]), default=None,
               help="joint: E*_0, dgamma0, v0, alpha together; two_step: E*_0, dgamma0 from "
               "step 1 only [default: the campaign's fit.method, joint].")
-@click.option("--overwrite", is_flag=True, help="Replace an existing --write-params file.")
+@click.option("--write-ensemble", "ensemble_file",
+              type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write the fit file (JSON: the --json document, with the covariance and "
+              "the bootstrap replicates) for ensembles of runs; see docs/fit.md.")
+@click.option("--overwrite", is_flag=True,
+              help="Replace an existing --write-params or --write-ensemble file.")
 @click.option("-q", "--quiet", is_flag=True, help="No messages on stderr.")
 def fit(campaign, as_json, params_file, template, effective_modulus, plot_file, bootstrap,
-        method, overwrite, quiet):
+        method, ensemble_file, overwrite, quiet):
     """Calibrate Gent-Schultz and quasi-static JKR from the unloading tests of CAMPAIGN.
 
     CAMPAIGN (TOML or YAML) names the sphere and the tests' data files (CSV or HDF5); see
     docs/fit.md. Prints the fitted E*_0, dgamma0, v0 and alpha with 95 % intervals, the
-    goodness of fit and the crack-speed range the fit covers.
+    goodness of fit and the crack-speed range the fit covers. --json prints the fit file
+    --write-ensemble writes: values, covariance, bootstrap replicates, fingerprint.
     """
     from .characterisation.report import (plot_fit, result_json, run_config_text,
                                           summary_table)
@@ -101,6 +107,14 @@ def fit(campaign, as_json, params_file, template, effective_modulus, plot_file, 
                           "--write-params file")
     if params_file is not None and params_file.suffix.lower() != ".toml":
         raise FitBadInput(f"--write-params {params_file}: must be a .toml file")
+    if ensemble_file is not None and ensemble_file.exists() and not overwrite:
+        raise FitBadInput(f"{ensemble_file}: exists: use --overwrite to replace it, or another "
+                          "--write-ensemble file")
+    if ensemble_file is not None and ensemble_file.suffix.lower() != ".json":
+        raise FitBadInput(f"--write-ensemble {ensemble_file}: must be a .json file")
+    if (ensemble_file is not None and params_file is not None
+            and ensemble_file.resolve() == params_file.resolve()):
+        raise FitBadInput(f"--write-ensemble {ensemble_file}: the same file as --write-params")
     template_sections = None
     if template is not None:
         try:
@@ -124,17 +138,29 @@ def fit(campaign, as_json, params_file, template, effective_modulus, plot_file, 
         _say(f"{campaign}: {len(data)} tests read; fitting (method {spec.fit.method}, "
              f"bootstrap {spec.fit.bootstrap})", quiet)
         result = calibrate(spec, data)
+        fingerprint = (campaign_fingerprint(spec)
+                       if as_json or ensemble_file is not None else None)
     except CampaignError as exc:
         raise FitBadInput(str(exc)) from None
     except FitError as exc:
         raise FitFailed(f"{campaign}: {exc}") from None
 
     truth = _truth(spec)
+    doc = (result_json(result, spec, truth, fingerprint)
+           if as_json or ensemble_file is not None else None)
     if as_json:
-        doc = result_json(result, spec, truth)
-        click.echo(json.dumps(doc, allow_nan=False, indent=2))
+        click.echo(ensemble_json(doc), nl=False)
     else:
         click.echo(summary_table(result, spec, truth))
+    if ensemble_file is not None:
+        try:
+            write_ensemble(ensemble_file, doc, overwrite=overwrite)
+        except EnsembleError as exc:
+            raise FitBadInput(str(exc)) from None
+        replicates = (f"{result.bootstrap_ok} bootstrap replicates" if result.bootstrap_ok else
+                      "no bootstrap replicates: draw = 'covariance' only")
+        _say(f"wrote {ensemble_file} ({replicates}; fingerprint {fingerprint[:19]}...)",
+             quiet)
     if params_file is not None:
         try:
             text = run_config_text(result, spec, template_sections,

@@ -17,11 +17,15 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from vibrosweep.characterisation import (TestInput, calibrate, fit_campaign, load_campaign,
-                                         read_campaign_data)
+from vibrosweep.characterisation import (TestInput, calibrate, campaign_fingerprint,
+                                         fit_campaign, load_campaign, read_campaign_data,
+                                         with_settings)
+from vibrosweep.characterisation.report import ensemble_from_fit
 from vibrosweep.characterisation.synth import synthesise_campaign, truth_of
 from vibrosweep.cli import main as vibrosweep_main
 from vibrosweep.cli_fit import fit, synth
+from vibrosweep.ensemble import draw, load_ensemble
+from vibrosweep.version import __version__
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "configs" / "campaign" / "campaign.toml"
@@ -151,11 +155,135 @@ def test_fit_json_reports_intervals_that_cover_the_shipped_truth():
         p = doc["parameters"][name]
         assert p["ci95"][0] <= p["truth"] <= p["ci95"][1], name
         assert p["ci95_bootstrap"] is not None and p["ci95_method"].startswith("covariance")
-    assert doc["bootstrap"] == {"requested": 40, "ok": 40}
+    assert doc["bootstrap"]["requested"] == 40 and doc["bootstrap"]["ok"] == 40
+    assert len(doc["bootstrap"]["replicates"]) == 40
     assert doc["speed_range_um_per_s"][0] < 1.0 < 100 < doc["speed_range_um_per_s"][1]
     fast = [t for t in doc["tests"] if t["id"] == "r1000"][0]
     assert fast["used"] is False and "left out" in fast["note"]  # 10 fps cannot resolve it
     assert doc["step1_jkr"]["test"] == "r1"
+
+
+# ------------------------------------------------------------------------- the fit file
+def fitted_scale(name, x):
+    return np.asarray(x, dtype=float) if name == "alpha" else np.log(x)
+
+
+def test_write_ensemble_holds_the_fit_and_json_prints_the_same(tmp_path):
+    """The file --write-ensemble writes is the --json document, and it holds what the library
+    computed: values (SI and config units), covariance, replicates, fingerprint, speeds."""
+    path = tmp_path / "fit.json"
+    res = invoke(fit, SHIPPED, "--bootstrap", "40", "--json", "--write-ensemble", path)
+    assert res.exit_code == 0, res.output
+    assert f"wrote {path} (40 bootstrap replicates" in res.stderr
+    doc = json.loads(path.read_text())
+    assert json.loads(res.stdout) == doc
+
+    spec = with_settings(load_campaign(SHIPPED), bootstrap=40)
+    result = calibrate(spec)
+    ens = load_ensemble(path)
+    assert ens.campaign == str(SHIPPED) and ens.name == spec.name
+    assert ens.fingerprint == campaign_fingerprint(spec) == doc["fingerprint"]
+    assert ens.vibrosweep_version == __version__ and ens.method == "joint"
+    for name in NAMES:
+        assert ens.values[name] == pytest.approx(result.value(name), rel=1e-12)
+        p = doc["parameters"][name]
+        factor = {"modulus": 1e6, "work_of_adhesion": 1e-3, "v0": 1e-6, "alpha": 1.0}[name]
+        assert p["value"] == pytest.approx(p["value_si"] / factor, rel=1e-12)
+    assert doc["covariance"]["scales"] == ["log", "log", "log", "linear"]
+    assert ens.free == NAMES and np.allclose(ens.covariance, result.covariance, rtol=1e-12,
+                                             atol=0)
+    assert ens.bootstrap_requested == 40 and ens.bootstrap_ok == result.bootstrap_ok == 40
+    assert np.allclose(ens.replicates, result.bootstrap_replicates, rtol=1e-12, atol=0)
+    # the replicates are the bootstrap intervals' sample, the covariance the intervals' matrix
+    for k, name in enumerate(NAMES):
+        lo, hi = np.percentile(fitted_scale(name, ens.replicates[:, k]), [2.5, 97.5])
+        assert fitted_scale(name, result.estimates[name].ci_bootstrap) == pytest.approx(
+            [lo, hi], rel=1e-9)
+        assert math.sqrt(ens.covariance[k, k]) == pytest.approx(result.estimates[name].se,
+                                                                rel=1e-12)
+    # the crack speeds the fit covers: min and max of the samples it used
+    assert ens.speed_range == (result.samples.speed.min(), result.samples.speed.max())
+    assert doc["speed_range_um_per_s"] == pytest.approx([v * 1e6 for v in ens.speed_range])
+    used = [t["speed_range_um_per_s"] for t in doc["tests"] if t["used"]]
+    assert min(u[0] for u in used) == pytest.approx(doc["speed_range_um_per_s"][0])
+    assert max(u[1] for u in used) == pytest.approx(doc["speed_range_um_per_s"][1])
+
+
+def test_write_ensemble_refuses_an_existing_file_in_one_line(tmp_path):
+    path = tmp_path / "fit.json"
+    path.write_text("{}")
+    res = invoke(fit, SHIPPED, "--bootstrap", "0", "--write-ensemble", path)
+    assert res.exit_code == 2 and res.stdout == ""
+    assert res.stderr == (f"Error: {path}: exists: use --overwrite to replace it, or another "
+                          "--write-ensemble file\n")
+    assert path.read_text() == "{}"
+    res = invoke(fit, SHIPPED, "--bootstrap", "0", "--write-ensemble", path, "--overwrite")
+    assert res.exit_code == 0, res.output
+    assert "no bootstrap replicates: draw = 'covariance' only" in res.stderr
+    ens = load_ensemble(path)
+    assert ens.bootstrap_ok == 0 and len(draw(ens, 5, draw="covariance")) == 5
+    res = invoke(fit, SHIPPED, "--write-ensemble", tmp_path / "fit.txt")
+    assert res.exit_code == 2 and res.stderr.count("\n") == 1
+    assert "must be a .json file" in res.stderr
+    # --write-params is as it was
+    params = tmp_path / "p.toml"
+    res = invoke(fit, SHIPPED, "--bootstrap", "0", "-q", "--write-params", params,
+                 "--write-ensemble", tmp_path / "e.json")
+    assert res.exit_code == 0 and params.read_text().startswith("# Run config written by")
+
+
+def test_a_synthetic_campaign_to_an_ensemble_that_brackets_the_truth(tmp_path):
+    """`vibrosweep synth` (the shipped campaign's design, noise seed 1) -> `fit
+    --write-ensemble` -> load_ensemble -> draws: the true parameters lie within the 5-95 %
+    range of each parameter, for both ways of drawing.
+
+    One campaign's 90 % ranges need not all hold: over 200 noise seeds the covariance
+    ensemble's covered each parameter 87-88.5 % of the time and all four at once 74 %; the
+    bootstrap's 79-86.5 % and 63 % (docs/fit.md). Seed 1 is the first seed where all hold
+    for both: seed 0's four estimates are 2.1-2.8 standard errors off together, and the
+    shipped data's (seed 2024) E*_0 is 1.65 off, just outside. The coverage itself is tested
+    below."""
+    campaign = tmp_path / "campaign.toml"
+    campaign.write_text(SHIPPED.read_text())
+    res = invoke(synth, campaign, "--seed", "1", "-q")
+    assert res.exit_code == 0, res.output
+    path = tmp_path / "fit.json"
+    res = invoke(fit, campaign, "--write-ensemble", path, "-q")
+    assert res.exit_code == 0, res.output
+    ens = load_ensemble(path)
+    truth = truth_of(load_campaign(campaign).synth)
+    assert ens.bootstrap_ok == 200
+    for how, samples in (("covariance", 4000), ("bootstrap", 200)):
+        d = draw(ens, samples, seed=0, draw=how)
+        for name in NAMES:
+            lo, hi = np.percentile(d[name], [5, 95])
+            assert lo <= truth[name] <= hi, (how, name, lo, truth[name], hi)
+
+
+@pytest.mark.slow
+def test_the_ensembles_5_95_percent_ranges_cover_the_truth(shipped):
+    """Coverage over 40 noise seeds of the shipped design (bootstrap of 100 each): the
+    covariance ensemble's 5-95 % range should cover each parameter's truth 90 % of the time
+    (measured: 87-88.5 % over 200 seeds; fewer than 30 of 40 has p < 2 % at 88 %); the
+    bootstrap over tests is known to cover less (79-86.5 %; fewer than 24 of 40 has p < 0.5 %
+    at 79 %). Both ensembles hold the spread, not a point: their ranges are not empty."""
+    settings = shipped.synth
+    truth = truth_of(settings)
+    covered = {how: {n: 0 for n in NAMES} for how in ("covariance", "bootstrap")}
+    for seed in range(40):
+        m = synthesise_campaign(shipped, replace(settings, seed=seed), CACHE)
+        result = fit_campaign(inputs(shipped, m), shipped.radius, pixel_size=shipped.pixel_size,
+                              bootstrap=100)
+        ens = ensemble_from_fit(result, shipped, "sha256:" + "0" * 64)
+        for how, samples in (("covariance", 2000), ("bootstrap", ens.bootstrap_ok)):
+            d = draw(ens, samples, seed=seed, draw=how)
+            for name in NAMES:
+                lo, hi = np.percentile(d[name], [5, 95])
+                assert hi > lo, (seed, how, name)
+                covered[how][name] += lo <= truth[name] <= hi
+    for name in NAMES:
+        assert covered["covariance"][name] >= 30, covered
+        assert covered["bootstrap"][name] >= 24, covered
 
 
 YAML_CAMPAIGN = """\

@@ -1,4 +1,5 @@
-"""What a fit reports: a human table, a JSON document, a run config, a plot.
+"""What a fit reports: a human table, a JSON document (the fit file of
+:mod:`vibrosweep.ensemble`), a run config, a plot.
 
 Formatting only: every number comes from a :class:`~.fit.FitResult`. The run config is a
 complete physical ``vibrosweep run`` config (TOML): the reference rig's (or a template's)
@@ -13,12 +14,14 @@ import json
 import math
 import tomllib
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 
 from ..version import __version__
 from ..config import config_from_dict
-from .campaign import Campaign
+from ..ensemble import Ensemble, ensemble_to_dict
+from .campaign import Campaign, campaign_fingerprint
 from .fit import (PARAMETER_UNITS, PARAMETERS, FitResult, effective_work_of_adhesion)
 
 LABELS = {"modulus": "E*_0", "work_of_adhesion": "dgamma0", "v0": "v0", "alpha": "alpha"}
@@ -126,22 +129,49 @@ def _clean(x):
     return x
 
 
-def result_json(result: FitResult, campaign: Campaign, truth: dict | None = None) -> dict:
-    """The fit as a JSON-ready dict (units in the key names; null for missing numbers)."""
-    params = {}
+def ensemble_from_fit(result: FitResult, campaign: Campaign,
+                      fingerprint: str | None = None) -> Ensemble:
+    """The :class:`~vibrosweep.ensemble.Ensemble` of a fit: fitted values, covariance on the
+    fitted scales, bootstrap replicates, the campaign's name, source and fingerprint
+    (``fingerprint``, else :func:`~.campaign.campaign_fingerprint` of ``campaign``, which
+    reads its data files), and the crack-speed range of the samples."""
+    fingerprint = campaign_fingerprint(campaign) if fingerprint is None else fingerprint
+    values = MappingProxyType({n: float(result.value(n)) for n in PARAMETERS})
+    cov = np.array(result.covariance, dtype=float).reshape(len(result.free), len(result.free))
+    reps = np.array(result.bootstrap_replicates, dtype=float).reshape(-1, len(PARAMETERS))
+    cov.flags.writeable = False
+    reps.flags.writeable = False
+    return Ensemble(source=campaign.source, campaign=campaign.source, name=campaign.name,
+                    fingerprint=fingerprint, vibrosweep_version=__version__,
+                    method=result.method, values=values,
+                    fixed=tuple(n for n in PARAMETERS if n not in result.free),
+                    free=tuple(result.free), covariance=cov, replicates=reps,
+                    bootstrap_requested=result.bootstrap_requested,
+                    bootstrap_seed=result.bootstrap_seed,
+                    speed_range=tuple(float(v) for v in result.speed_range))
+
+
+def result_json(result: FitResult, campaign: Campaign, truth: dict | None = None,
+                fingerprint: str | None = None) -> dict:
+    """The fit as a JSON-ready dict (units in the key names; null for missing numbers).
+
+    It is a fit file (``schema = "vibrosweep-fit"``, :mod:`vibrosweep.ensemble`, the schema
+    in docs/fit.md): :func:`~vibrosweep.ensemble.ensemble_to_dict` of
+    :func:`ensemble_from_fit` (``fingerprint`` as there), with the report added — intervals,
+    step 1, the resolution, goodness of fit, the tests and the notes."""
+    doc = ensemble_to_dict(ensemble_from_fit(result, campaign, fingerprint))
+    params = doc["parameters"]
     for name in PARAMETERS:
         e = result.estimates[name]
-        unit = _unit(name)[0]
-        params[name] = {
-            "symbol": LABELS[name], "unit": unit, "value": _in_unit(name, e.value),
+        params[name].update({
+            "symbol": LABELS[name],
             "ci95": None if e.ci is None else [_in_unit(name, v) for v in e.ci],
             "ci95_bootstrap": (None if e.ci_bootstrap is None
                                else [_in_unit(name, v) for v in e.ci_bootstrap]),
             "ci95_method": None if e.fixed else "covariance (sandwich, Student t)",
             "se_fitted_scale": None if e.fixed else e.se,
-            "fitted_scale": "linear" if name == "alpha" else "log",
-            "fixed": e.fixed, "fixed_by": e.fixed_by or None,
-        }
+            "fixed_by": e.fixed_by or None,
+        })
         if truth:
             params[name]["truth"] = _in_unit(name, truth[name])
     tests = []
@@ -160,10 +190,8 @@ def result_json(result: FitResult, campaign: Campaign, truth: dict | None = None
             "residual_mean": t.residual_mean, "residual_sd": t.residual_sd,
         })
     j = result.jkr
-    doc = {
-        "campaign": campaign.source, "name": campaign.name or None,
-        "vibrosweep_version": __version__, "sphere_radius_mm": campaign.radius * 1e3,
-        "method": result.method,
+    doc.update({
+        "sphere_radius_mm": campaign.radius * 1e3,
         "step1_jkr": {"modulus_MPa": j.modulus / 1e6,
                       "work_of_adhesion_mJ_per_m2": j.work_of_adhesion * 1e3,
                       "rms_mN": j.rms * 1e3, "frames": j.n, "fixed": list(j.fixed),
@@ -171,14 +199,11 @@ def result_json(result: FitResult, campaign: Campaign, truth: dict | None = None
         "radius_resolution_um": result.resolution.value * 1e6,
         "radius_resolution_source": result.resolution.source,
         "radius_noise_um": result.resolution.noise * 1e6,
-        "parameters": params,
         "r_squared": result.r_squared, "residual_scale": result.residual_scale,
         "samples": len(result.samples),
-        "speed_range_um_per_s": [v * 1e6 for v in result.speed_range],
-        "bootstrap": {"requested": result.bootstrap_requested, "ok": result.bootstrap_ok},
         "heterogeneity_p": result.heterogeneity_p, "tests": tests, "notes": result.notes,
         "optimizer": {"nfev": result.nfev, "message": result.message},
-    }
+    })
     return _clean(doc)
 
 
@@ -320,5 +345,5 @@ def plot_fit(result: FitResult, path, title: str = "") -> Path:
     return path
 
 
-__all__ = ["summary_table", "result_json", "run_config_text", "reference_run_sections",
+__all__ = ["summary_table", "result_json", "ensemble_from_fit", "run_config_text", "reference_run_sections",
            "plot_fit"]

@@ -88,8 +88,9 @@ def fit(campaign, as_json, params_file, template, effective_modulus, plot_file, 
 
     CAMPAIGN (TOML or YAML) names the sphere and the tests' data files (CSV or HDF5); see
     docs/fit.md. Prints the fitted E*_0, dgamma0, v0 and alpha with 95 % intervals, the
-    goodness of fit and the crack-speed range the fit covers. --json prints the fit file
-    --write-ensemble writes: values, covariance, bootstrap replicates, fingerprint.
+    goodness of fit and the crack-speed range the fit covers. --json prints, and
+    --write-ensemble FILE.json writes, the fit file: the values, their covariance, the
+    bootstrap replicates and the campaign's fingerprint.
     """
     from .characterisation.report import (plot_fit, result_json, run_config_text,
                                           summary_table)

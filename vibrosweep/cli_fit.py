@@ -113,9 +113,6 @@ def fit(campaign, as_json, params_file, template, effective_modulus, plot_file, 
                           "--write-ensemble file")
     if ensemble_file is not None and ensemble_file.suffix.lower() != ".json":
         raise FitBadInput(f"--write-ensemble {ensemble_file}: must be a .json file")
-    if (ensemble_file is not None and params_file is not None
-            and ensemble_file.resolve() == params_file.resolve()):
-        raise FitBadInput(f"--write-ensemble {ensemble_file}: the same file as --write-params")
     template_sections = None
     if template is not None:
         try:

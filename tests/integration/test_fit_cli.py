@@ -201,6 +201,16 @@ def test_write_ensemble_holds_the_fit_and_json_prints_the_same(tmp_path):
             [lo, hi], rel=1e-9)
         assert math.sqrt(ens.covariance[k, k]) == pytest.approx(result.estimates[name].se,
                                                                 rel=1e-12)
+    # the real fit's covariance (correlated parameters) is what 20000 draws have, within 4
+    # standard errors of the mean (sqrt(Σii/n)) and of each entry ((Σii Σjj + Σij²)/(n − 1))
+    n = 20000
+    d = draw(ens, n, seed=1, draw="covariance")
+    theta = np.column_stack([fitted_scale(k, d[k]) for k in NAMES])
+    mean = np.array([fitted_scale(k, ens.values[k]) for k in NAMES])
+    cov = ens.covariance
+    assert np.all(np.abs(theta.mean(axis=0) - mean) < 4 * np.sqrt(np.diag(cov) / n))
+    se = np.sqrt((np.outer(np.diag(cov), np.diag(cov)) + cov ** 2) / (n - 1))
+    assert np.all(np.abs(np.cov(theta, rowvar=False) - cov) < 4 * se)
     # the crack speeds the fit covers: min and max of the samples it used
     assert ens.speed_range == (result.samples.speed.min(), result.samples.speed.max())
     assert doc["speed_range_um_per_s"] == pytest.approx([v * 1e6 for v in ens.speed_range])

@@ -179,7 +179,8 @@ def test_the_bootstrap_keeps_its_replicates():
     _, n_fixed, held = F._bootstrap(s, used, R, fixed, {**values, **fixed}, scale, 12, 7, 2000,
                                     ("v0", "alpha"))
     assert held.shape == (n_fixed, 4)
-    assert np.all(held[:, 0] == TRUTH["modulus"]) and np.all(held[:, 1] == TRUTH["work_of_adhesion"])
+    assert np.all(held[:, 0] == TRUTH["modulus"])
+    assert np.all(held[:, 1] == TRUTH["work_of_adhesion"])
     assert np.ptp(held[:, 2]) > 0
 
 

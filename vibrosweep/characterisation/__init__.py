@@ -64,6 +64,7 @@ def with_settings(campaign: Campaign, **changes) -> Campaign:
 
 __all__ = ["Campaign", "CampaignError", "DataError", "Estimate", "FitError", "FitResult",
            "FitSettings", "SynthSettings", "TestData", "TestInput", "TestSpec", "calibrate",
-           "campaign_fingerprint", "campaign_from_dict", "crack_speed", "effective_work_of_adhesion", "fit_campaign",
+           "campaign_fingerprint", "campaign_from_dict", "crack_speed",
+           "effective_work_of_adhesion", "fit_campaign",
            "fit_jkr", "gent_schultz", "jkr_force", "load_campaign", "read_campaign_data",
            "read_test", "fit_inputs", "with_settings"]

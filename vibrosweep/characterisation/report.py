@@ -345,5 +345,5 @@ def plot_fit(result: FitResult, path, title: str = "") -> Path:
     return path
 
 
-__all__ = ["summary_table", "result_json", "ensemble_from_fit", "run_config_text", "reference_run_sections",
-           "plot_fit"]
+__all__ = ["summary_table", "result_json", "ensemble_from_fit", "run_config_text",
+           "reference_run_sections", "plot_fit"]

@@ -42,13 +42,24 @@ class SolverOptions:
         is cut.
     max_steps : int
         Accepted-step budget of one run (status ``step_limit`` past it).
-    error_estimate : bool
+    error_estimate : bool or "tail"
         Solve a detached run a second time at rtol/10 and atol/10: the difference is the
         pull-off error estimate. A difference beyond max(100 rtol, 1e-4) is refined at rtol/100
         and rtol/1000 before the point is judged (see :func:`vibrosweep.solvers.solve`): it
         is flagged ``ill_conditioned`` only when the pull-off keeps moving (or the second solve
         does not detach). When the second solve runs out of wall time or steps, the estimate
         is missing (NaN, not flagged).
+
+        ``"tail"`` (a cheaper estimate, not the default): for a run the cycle-skipping method
+        ends in its resolved tail, only the tail is solved again, at rtol/10 from the node it
+        started at, and once more at rtol from that node displaced by the macro-steps'
+        propagated local error estimates; ``pull_off_error`` is the sum of the two pull-off
+        changes (docs/methods-envelope.md, "A cheap error estimate"). Where that sum is
+        beyond max(100 rtol, 1e-4), a tail does not detach, or the run is brute force
+        (dopri5, rosenbrock, the envelope's fallback), the second solve is made as with
+        true and refinement follows as there. (A value of this field rather than a field of
+        its own: a new field would change the resolved [solver] table, and so the fingerprint,
+        of every existing config.)
     """
 
     method: str = "auto"
@@ -56,11 +67,11 @@ class SolverOptions:
     atol: float = 1e-9
     max_wall_seconds: float = 600.0
     max_steps: int = 2_000_000_000
-    error_estimate: bool = True
+    error_estimate: bool | str = True
 
     def __post_init__(self):
-        _check(isinstance(self.error_estimate, bool), "error_estimate", self.error_estimate,
-               "true or false")
+        _check(isinstance(self.error_estimate, bool) or self.error_estimate == "tail",
+               "error_estimate", self.error_estimate, 'true, false or "tail"')
         _check(isinstance(self.method, str) and self.method in METHOD_NAMES, "method",
                self.method, "one of " + ", ".join(map(repr, METHOD_NAMES)))
         _check(_is_number(self.rtol) and 1e-14 <= self.rtol <= 1e-1, "rtol", self.rtol,

@@ -2,6 +2,7 @@
 method at the same tolerance, finite differences of the period map, and the true error for the
 error estimate."""
 import json
+from dataclasses import replace
 import math
 import os
 import subprocess
@@ -60,6 +61,78 @@ def test_error_estimate_is_within_a_factor_ten_of_the_true_error(reference_cases
     true_error = abs(res.pull_off - case["pull_off"])
     assert true_error / 10 <= res.pull_off_error <= true_error * 10
     assert not res.ill_conditioned
+
+
+#: Scenes for the cheap ("tail") estimate beyond the shared references: the short ζ = 1 scene
+#: whose error sits in the macro-steps before the tail (a tail redo alone is 200-500x too
+#: small there), and random draw 8 of scripts/bench_estimate.py (seed 13). Pull-offs: dopri5
+#: converged to 5e-8 (rtol 1e-10 agrees with 1e-9), measured by that script.
+TAIL_SCENES = {
+    "zeta 1, amplitude 0.01": (dict(k=0.0774, zeta=1.0, v0=9.168e-4, alpha=1.0, preload=-6.547,
+                                    rate=-5.0), Protocol(5.0, 20.0), Vibration(0.01, 16.62),
+                               32.63330533612819),
+}
+
+
+def _tail_cases(reference_cases):
+    cases = {name: (*_case(reference_cases[name]), reference_cases[name]["pull_off"])
+             for name in NAMES}
+    cases.update({name: (DimensionlessParameters(**p), pr, vb, ref)
+                  for name, (p, pr, vb, ref) in TAIL_SCENES.items()})
+    return cases
+
+
+@pytest.mark.parametrize("rtol", [1e-5, 1e-7])
+@pytest.mark.parametrize("name", NAMES + list(TAIL_SCENES))
+def test_tail_estimate_is_within_a_factor_ten_of_the_true_error(reference_cases, name, rtol):
+    """error_estimate = "tail": the tail again at rtol/10 plus the tail from the start node
+    displaced by the macro-steps' propagated local error. Measured qualities (estimate / true
+    error) 0.74-1.3 on these scenes (docs/methods-envelope.md); a factor 10 is the issue's
+    bound and leaves room for the step sequence's noise. Where it is beyond the refinement
+    bound the full solves decide (then the estimate is theirs), so the bound holds either way."""
+    params, protocol, vibration, ref = _tail_cases(reference_cases)[name]
+    options = SolverOptions(method="envelope", rtol=rtol, atol=rtol * 1e-3)
+    first = solve(params, protocol, vibration, replace(options, error_estimate=False))
+    res = solve(params, protocol, vibration, replace(options, error_estimate="tail"))
+    assert res.status == Status.DETACHED and not res.ill_conditioned
+    assert res.pull_off == first.pull_off
+    true_error = abs(res.pull_off - ref)
+    if true_error < 1e-7 * ref:  # below the reference's own accuracy: only an upper bound
+        assert res.pull_off_error <= 10 * max(true_error, 1e-7 * ref)
+    else:
+        assert true_error / 10 <= res.pull_off_error <= true_error * 10
+
+
+def test_tail_estimate_beyond_the_bound_is_refined_with_full_solves():
+    """At rtol 1e-6 the ζ = 1 scene's tail estimate (3.6e-3) is beyond max(100 rtol, 1e-4) P:
+    the second solve at rtol/10 is made, and decides as with error_estimate = true."""
+    params, protocol, vibration, _ = TAIL_SCENES["zeta 1, amplitude 0.01"]
+    params = DimensionlessParameters(**params)
+    options = SolverOptions(method="envelope", rtol=1e-6, atol=1e-9)
+    full = solve(params, protocol, vibration, options)
+    cheap = solve(params, protocol, vibration, replace(options, error_estimate="tail"))
+    assert "solved again at rtol/10" in cheap.message
+    assert cheap.pull_off == full.pull_off and cheap.pull_off_error == full.pull_off_error
+    assert cheap.ill_conditioned == full.ill_conditioned
+    assert cheap.n_escalations == full.n_escalations
+
+
+def test_tail_estimate_of_a_brute_force_run_is_the_second_solve():
+    """Below the contact resonance "auto" picks brute force: no tail to redo, the estimate is
+    the second solve's."""
+    params = DimensionlessParameters(k=0.0774, zeta=0.0317, v0=9.168e-4, alpha=0.531,
+                                     preload=-6.547, rate=-3.0)
+    protocol, vibration = Protocol(5.0, 20.0), Vibration(8.0, 6.0)
+    full = solve(params, protocol, vibration, SolverOptions())
+    cheap = solve(params, protocol, vibration, SolverOptions(error_estimate="tail"))
+    assert cheap.method == full.method == "dopri5"
+    assert cheap.pull_off_error == full.pull_off_error
+
+
+def test_error_estimate_accepts_true_false_or_tail():
+    for bad in ("second_solve", 1, None):
+        with pytest.raises(ValueError, match="error_estimate"):
+            SolverOptions(error_estimate=bad)
 
 
 def test_a_scene_below_the_contact_resonance_is_flagged_ill_conditioned():

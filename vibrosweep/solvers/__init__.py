@@ -14,7 +14,7 @@ from ..parameters import DimensionlessParameters, Protocol, Vibration
 from ..physics import equilibrium_radius, jkr_contact_stiffness
 from ..status import Status
 from .dopri5 import solve_dopri5, solve_rosenbrock
-from .envelope import solve_envelope
+from .envelope import solve_envelope, tail_error_estimate
 from .result import HISTORY_COLUMNS, METHOD_NAMES, HistoryOptions, PointResult, SolverOptions
 
 #: Method name → solver function. "auto" picks per scene.
@@ -128,6 +128,15 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
     when the solve at rtol/10 does not detach; the first solve is then reported, with
     ``pull_off_error`` the largest difference seen.
 
+    With ``options.error_estimate == "tail"`` and a run the cycle-skipping method ended in its
+    resolved tail, the second solve is replaced by two tails (:func:`~vibrosweep.solvers.
+    envelope.tail_error_estimate`): at rtol/10 from the tail's start node, and at rtol from
+    that node displaced by the macro-steps' propagated local error estimate; ``pull_off_error``
+    is the sum of the two pull-off changes. Only when that sum is within the bound above (and
+    both tails detached) is it reported; otherwise the second solve is made and the point is
+    judged and refined exactly as with ``error_estimate = True`` (the message says so). A
+    brute-force run (dopri5, rosenbrock, the envelope's fallback) gets the second solve.
+
     ``options.max_wall_seconds`` is one deadline for the whole point: the first solve, the
     cycle-skipping method's fallback to brute force, the second solve and the escalations all
     stop at it (``wall_time`` is the point's total). When the second solve runs out of its
@@ -142,9 +151,28 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
         raise ValueError(f"unknown solver method {name!r}: choose one of {METHOD_NAMES}") from None
     start = time.perf_counter()
     deadline = start + options.max_wall_seconds
-    result = method(params, protocol, vibration, options, history, deadline=deadline)
+    cheap = options.error_estimate == "tail"
+    record: dict = {}
+    if cheap and method is solve_envelope:
+        result = method(params, protocol, vibration, options, history, deadline=deadline,
+                        tail_record=record)
+    else:
+        result = method(params, protocol, vibration, options, history, deadline=deadline)
     if not (options.error_estimate and result.status == Status.DETACHED):
         return result
+    cheap_note = ""
+    if cheap and record and time.perf_counter() < deadline:
+        (s_tight, p_tight), (s_node, p_node) = tail_error_estimate(
+            params, protocol, vibration, options, record, deadline)
+        estimate = abs(p_tight - result.pull_off) + abs(p_node - result.pull_off)
+        bound = max(100 * options.rtol, ILL_CONDITIONED_FLOOR) * abs(result.pull_off)
+        if s_tight == Status.DETACHED and s_node == Status.DETACHED and estimate <= bound:
+            return replace(result, pull_off_error=estimate,
+                           wall_time=time.perf_counter() - start)
+        # beyond the bound (or a tail that did not detach): full solves decide, as below
+        cheap_note = (f"; the tail estimate ({estimate:.3g}) was beyond the bound or a tail "
+                      "did not detach: solved again at rtol/10")
+        result = replace(result, message=result.message + cheap_note)
     if time.perf_counter() >= deadline:
         return replace(result, wall_time=time.perf_counter() - start,
                        message=result.message + "; no error estimate: no wall time left for "

@@ -138,11 +138,14 @@ def _lagrange_weights(nodes, x):
 def solve_envelope(params: DimensionlessParameters, protocol: Protocol, vibration: Vibration,
                    options: SolverOptions = SolverOptions(),
                    history: HistoryOptions = HistoryOptions(),
-                   deadline: float | None = None) -> PointResult:
+                   deadline: float | None = None, tail_record: dict | None = None) -> PointResult:
     """Cycle-skipping solve of one run (see the module docstring).
 
     ``deadline`` (a ``time.perf_counter()`` value; default max_wall_seconds from now) is the
-    wall-clock limit of the whole run, the brute-force fallback included."""
+    wall-clock limit of the whole run, the brute-force fallback included. ``tail_record``, a
+    dict, receives what :func:`tail_error_estimate` needs (the tail's start node and the
+    macro-steps' propagated local error there) when the run detached in its resolved tail;
+    it stays empty when the run fell back to brute force."""
     deadline = wall_deadline(options, deadline)
     if vibration.amplitude == 0.0:
         return replace(solve_dopri5(params, protocol, vibration, options, history, deadline),
@@ -150,6 +153,8 @@ def solve_envelope(params: DimensionlessParameters, protocol: Protocol, vibratio
     wall0 = time.perf_counter()
     run = _EnvelopeRun(params, protocol, vibration, options, history, wall0, deadline)
     result = run.solve()
+    if tail_record is not None and result is not None and run.tail_start is not None:
+        tail_record.update(run.tail_start)
     if result is None:  # the method gave up: brute force within the same deadline, and say so
         res = solve_dopri5(params, protocol, vibration, options, history, deadline)
         return replace(res, method="envelope(fallback: dopri5)",
@@ -185,6 +190,10 @@ class _EnvelopeRun:
         self.pending_stop = None  # (phase, test, period) where the macro-steps ended early
         self.skipped_at = {}  # node period -> periods skipped by the macro-steps up to it
         self.n_kink = 0
+        # node period -> estimated state error there (the macro-steps' local error estimates,
+        # propagated from node to node by the monodromy matrix raised to the step)
+        self.node_error = {}
+        self.tail_start = None  # (node, state, maxima before it, error) of the last tail
 
     # ---------------------------------------------------------------- helpers
     def t(self, n):
@@ -340,6 +349,7 @@ class _EnvelopeRun:
         best_before_tail = (ws.work[K.W_MAXM], ws.work[K.W_TMAXM], ws.work[K.W_AMAXM])
         anchor = nodes[-1]
         self.skipped_at[anchor[0]] = self.skipped_periods
+        self.node_error[anchor[0]] = np.zeros(3)
         rows_at_anchor = len(self.envelope_rows)
         smooth: list = []
         h = float(H_START)
@@ -374,6 +384,8 @@ class _EnvelopeRun:
                         return self.finish(status)
                     nodes.append((m, ws.y[:3].copy()))
                 self.skipped_at[nodes[-1][0]] = self.skipped_periods
+                # the error of the last node, carried through the resolved periods undamped
+                self.node_error[nodes[-1][0]] = self.node_error.get(n_last, np.zeros(3))
                 anchor, smooth, h, stop = nodes[-1], [], float(H_START), None
                 rows_at_anchor = len(self.envelope_rows)
                 best_before_tail = (ws.work[K.W_MAXM], ws.work[K.W_TMAXM], ws.work[K.W_AMAXM])
@@ -395,8 +407,10 @@ class _EnvelopeRun:
                 # a smooth node of the failed start-up is dropped: its periods are resolved
                 self.skipped_periods = self.skipped_at[anchor[0]]
                 del self.envelope_rows[rows_at_anchor:]
+                e_anchor = self.node_error.get(anchor[0], np.zeros(3))
                 anchor, smooth, h, mu_first, stop = nodes[-1], [], float(H_START), None, None
                 self.skipped_at[anchor[0]] = self.skipped_periods
+                self.node_error[anchor[0]] = e_anchor
                 best_before_tail = (ws.work[K.W_MAXM], ws.work[K.W_TMAXM], ws.work[K.W_AMAXM])
                 continue
             n_new = n0 + int(round(h))
@@ -417,7 +431,9 @@ class _EnvelopeRun:
             err = 0.0
             test = "Newton of the corrector did not converge"
             if ok:
-                err = self.scale(z - pred, z) / (len(basis) if len(smooth) >= 2 else 2)
+                divisor = len(basis) if len(smooth) >= 2 else 2
+                local = (z - pred) / divisor
+                err = self.scale(z - pred, z) / divisor
                 ok = err <= 1.0
                 test = f"predictor-corrector error {err:.3g} x tolerance"
             if not ok:
@@ -452,6 +468,9 @@ class _EnvelopeRun:
             self.skipped_periods += n_new - n0 - 1
             self.skipped_at[n_new] = self.skipped_periods
             smooth.append((n_new, z))
+            e_old = self.node_error.get(n0, np.zeros(3))
+            self.node_error[n_new] = (np.linalg.matrix_power(mono, n_new - n0) @ e_old
+                                      + local)
             self.envelope_rows.append((self.t(n_new) + 0.5 * self.T, abar, fbar))
             mu_real = mu[np.abs(mu.imag) < 1e-9].real
             mu_top = mu_real.max() if mu_real.size else -1.0
@@ -508,6 +527,10 @@ class _EnvelopeRun:
             if status != Status.DETACHED:
                 return self.finish(status)
             if ws.work[K.W_TMAXM] > t_start + 2.0 * self.T:
+                self.tail_start = dict(n=n_start, t=t_start, y=np.array(y_start, dtype=float),
+                                       best=tuple(best_before_tail),
+                                       error=np.array(self.node_error.get(n_start,
+                                                                          np.zeros(3))))
                 if redo:
                     self.notes.append(f"tail restarted {redo}x from an earlier node")
                 self.judge_stop()
@@ -542,3 +565,31 @@ class _EnvelopeRun:
         elif not self.stopped:
             self.record_stop("macro-steps", f"{share}: {self.macro_steps} macro-steps, the "
                              "rest resolved (onset, dwell, kink, tail)")
+
+
+def tail_error_estimate(params: DimensionlessParameters, protocol: Protocol,
+                        vibration: Vibration, options: SolverOptions, record: dict,
+                        deadline: float) -> tuple:
+    """The two pull-offs of the cheap error estimate (``error_estimate_method = "tail"``).
+
+    From the node at which the run's resolved tail started (``record``, filled by
+    :func:`solve_envelope`), with the maxima of the moving average found before it:
+
+    * the tail again at rtol/10, atol/10 (the error of the resolved tail), and
+    * the tail at rtol from the node displaced by the estimated state error there: the
+      macro-steps' predictor–corrector local error estimates, each propagated to the next node
+      by the monodromy matrix raised to the step (the linearised period map over the skipped
+      periods). The pull-off's change is the error that the node carries into the tail.
+
+    Returns ((status, pull-off) of the first, (status, pull-off) of the second)."""
+    out = []
+    tight = replace(options, rtol=max(options.rtol / 10, 1e-14),
+                    atol=max(options.atol / 10, 1e-16))
+    for opts, y in ((tight, record["y"]), (options, record["y"] + record["error"])):
+        ws = Workspace(params, protocol, vibration, opts, HistoryOptions())
+        ws.jump(record["t"], y)
+        ws.work[K.W_MAXM], ws.work[K.W_TMAXM], ws.work[K.W_AMAXM] = record["best"]
+        status = run_kernel(ws, opts, deadline, math.inf)
+        peak = float(ws.work[K.W_MAXM])
+        out.append((status, peak if status == Status.DETACHED else math.nan))
+    return tuple(out)

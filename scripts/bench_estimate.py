@@ -1,0 +1,191 @@
+"""Cost and quality of the pull-off error estimate: error_estimate = true (the second solve) vs "tail" (issue 13).
+
+For each scene and rtol (atol = 1e-3 rtol), the cycle-skipping method ("envelope") is timed
+without the estimate (one solve) and with each estimate method; the estimate's cost is the
+difference, as a ratio to the one solve (best of ``--repeat`` runs each). Its quality is
+estimated error / true error, the true error |P(rtol) − P_ref| against a brute-force
+reference converged to 7 digits (dopri5 at rtol 1e-9, 1e-10, ... until two pull-offs agree to
+5e-8 relative). Quality is not judged where the true error is below 1e-7 relative (the
+reference's own accuracy): marked "ref".
+
+Scenes: the four of scripts/bench_work_precision.py (their references from its cache,
+bench-cache/work_precision_refs.json, computed there if missing), the short ζ = 1 scene of
+docs/methods-envelope.md, and ``--random`` scenes drawn with ``--seed`` (cached references in
+bench-cache/estimate_refs.json): k, ζ log-uniform in [0.03, 1], α in [0.3, 1], F̃_c0 in
+[−10, −2], r̃ log-uniform in −[0.3, 5], t̃_on 5, t̃_u in [10, 30], X̃_b log-uniform in
+[0.01, 8], f̃ log-uniform in [1.5, 6] × the contact resonance (where cycle skipping is what
+"auto" picks); a draw that detaches at onset, or whose envelope run does not end in its tail,
+is drawn again.
+
+Run:  .venv/bin/python scripts/bench_estimate.py [--rtols 1e-5,1e-6,1e-7] [--random 12]
+          [--seed 13] [--scenes study,rig,...] [--json bench-cache/bench_estimate.json]
+Prints one table (scene, rtol, solve s, estimate s and ratio, estimated and true error,
+quality) per estimate method, then the worst ratio and quality range of each.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "scripts"))
+
+from vibrosweep.parameters import DimensionlessParameters, Protocol, Vibration  # noqa: E402
+from vibrosweep.solvers import SolverOptions, contact_resonance, solve  # noqa: E402
+from vibrosweep.status import Status  # noqa: E402
+
+import bench_work_precision as bwp  # noqa: E402
+
+REF_LADDER = (1e-9, 1e-10, 1e-11, 1e-12)
+REF_AGREEMENT = 5e-8
+REF_FLOOR = 1e-7
+ZETA1 = ("zeta1-short", DimensionlessParameters(k=0.0774, zeta=1.0, v0=9.168e-4, alpha=1.0,
+                                                  preload=-6.547, rate=-5.0),
+         Protocol(5.0, 20.0), Vibration(0.01, 16.62))
+
+
+def log(msg):
+    print(msg, file=sys.stderr, flush=True)
+
+
+def reference(p, pr, vb):
+    last = None
+    for rtol in REF_LADDER:
+        r = solve(p, pr, vb, SolverOptions(method="dopri5", rtol=rtol, atol=rtol * 1e-3,
+                                           error_estimate=False, max_wall_seconds=1800))
+        if r.status != Status.DETACHED:
+            return dict(status=r.status.label, pull_off=math.nan)
+        if last is not None and abs(r.pull_off - last) <= REF_AGREEMENT * abs(r.pull_off):
+            return dict(status="detached", pull_off=r.pull_off, rtol=rtol)
+        last = r.pull_off
+    return dict(status="not converged", pull_off=last, rtol=rtol)
+
+
+def key(p, pr, vb):
+    return json.dumps([p.k, p.zeta, p.v0, p.alpha, p.preload, p.rate, pr.vibration_on,
+                       pr.unloading_start, vb.amplitude, vb.frequency])
+
+
+def draw(rng):
+    lu = lambda a, b: float(np.exp(rng.uniform(np.log(a), np.log(b))))  # noqa: E731
+    p = DimensionlessParameters(k=lu(0.03, 1.0), zeta=lu(0.03, 1.0), v0=9.168e-4,
+                                alpha=float(rng.uniform(0.3, 1.0)),
+                                preload=float(rng.uniform(-10, -2)), rate=-lu(0.3, 5.0))
+    pr = Protocol(5.0, float(rng.uniform(10, 30)))
+    vb = Vibration(lu(0.01, 8.0), lu(1.5, 6.0) * contact_resonance(p))
+    return p, pr, vb
+
+
+def opts(rtol, estimate, how="second_solve"):
+    if estimate and how == "tail":
+        estimate = "tail"
+    return SolverOptions(method="envelope", rtol=rtol, atol=rtol * 1e-3, error_estimate=estimate,
+                         max_wall_seconds=1800)
+
+
+def best(fn, repeat):
+    walls, out = [], None
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        walls.append(time.perf_counter() - t)
+    return min(walls), out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rtols", default="1e-5,1e-6,1e-7")
+    ap.add_argument("--random", type=int, default=12)
+    ap.add_argument("--seed", type=int, default=13)
+    ap.add_argument("--scenes", default="")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--ref-cache", default=str(REPO / "bench-cache" / "estimate_refs.json"))
+    ap.add_argument("--json", default=str(REPO / "bench-cache" / "bench_estimate.json"))
+    a = ap.parse_args(argv)
+    rtols = [float(x) for x in a.rtols.split(",")]
+    cache_path = Path(a.ref_cache)
+    cache_path.parent.mkdir(parents=True, exist_ok=True)
+    cache = json.loads(cache_path.read_text()) if cache_path.exists() else {}
+
+    def ref_of(name, p, pr, vb):
+        k = key(p, pr, vb)
+        if k not in cache:
+            log(f"[{name}] reference ...")
+            t = time.perf_counter()
+            cache[k] = reference(p, pr, vb)
+            log(f"[{name}]   {cache[k]} ({time.perf_counter() - t:.1f} s)")
+            cache_path.write_text(json.dumps(cache, indent=1))
+        return cache[k]
+
+    scenes = []
+    for _, (name, p, pr, vb) in bwp.scene_definitions().items():
+        scenes.append((name, p, pr, vb))
+    scenes.append(ZETA1)
+    rng = np.random.default_rng(a.seed)
+    drawn = 0
+    while drawn < a.random:
+        p, pr, vb = draw(rng)
+        r = solve(p, pr, vb, opts(1e-6, False))
+        if r.status != Status.DETACHED or "fallback" in r.method:
+            continue
+        drawn += 1
+        scenes.append((f"random-{drawn}", p, pr, vb))
+    if a.scenes:
+        keep = set(a.scenes.split(","))
+        scenes = [s for s in scenes if s[0] in keep]
+    # warm up
+    for how in ("second_solve", "tail"):
+        solve(*ZETA1[1:], opts(1e-6, True, how))
+    rows = []
+    for name, p, pr, vb in scenes:
+        ref = ref_of(name, p, pr, vb)
+        if ref["status"] != "detached":
+            log(f"[{name}] no reference: {ref}")
+            continue
+        for rtol in rtols:
+            w0, r0 = best(lambda: solve(p, pr, vb, opts(rtol, False)), a.repeat)
+            true = abs(r0.pull_off - ref["pull_off"])
+            for how in ("second_solve", "tail"):
+                w1, r1 = best(lambda: solve(p, pr, vb, opts(rtol, True, how)), a.repeat)
+                est = r1.pull_off_error
+                judged = true > REF_FLOOR * abs(ref["pull_off"])
+                row = dict(scene=name, rtol=rtol, how=how, solve_s=w0, est_s=w1 - w0,
+                           ratio=(w1 - w0) / w0, est=est, true=true,
+                           quality=est / true if judged else math.nan,
+                           rel_true=true / abs(ref["pull_off"]),
+                           full_solves=int("solved again" in r1.message or how ==
+                                           "second_solve") + r1.n_escalations,
+                           skipped=r0.periods_skipped / max(r0.periods_skipped
+                                                            + r0.periods_resolved, 1))
+                rows.append(row)
+                log(f"{name:16s} {rtol:.0e} {how:12s} solve {w0:.4f} est {w1 - w0:.4f} "
+                    f"ratio {row['ratio']:.2f} est {est:.3g} true {true:.3g} "
+                    f"q {row['quality']:.3g} full {row['full_solves']}")
+    for how in ("second_solve", "tail"):
+        print(f"\nerror_estimate_method = {how!r}")
+        print(f"{'scene':16s} {'rtol':>6s} {'solve s':>8s} {'est. s':>8s} {'ratio':>6s} "
+              f"{'est. err':>9s} {'true err':>9s} {'rel true':>9s} {'quality':>8s} {'full':>4s}")
+        sel = [r for r in rows if r["how"] == how]
+        for r in sel:
+            q = "ref" if math.isnan(r["quality"]) else f"{r['quality']:.3g}"
+            print(f"{r['scene']:16s} {r['rtol']:6.0e} {r['solve_s']:8.4f} {r['est_s']:8.4f} "
+                  f"{r['ratio']:6.2f} {r['est']:9.3g} {r['true']:9.3g} {r['rel_true']:9.2g} "
+                  f"{q:>8s} {r['full_solves']:4d}")
+        qs = [r["quality"] for r in sel if not math.isnan(r["quality"])]
+        print(f"worst ratio {max(r['ratio'] for r in sel):.2f}; quality "
+              f"{min(qs):.3g} … {max(qs):.3g} over {len(qs)} judged rows; "
+              f"rows beyond 0.5x: {sum(r['ratio'] > 0.5 for r in sel)} of {len(sel)}")
+    Path(a.json).write_text(json.dumps(dict(rows=rows, scenes=[
+        dict(name=n, params=p.__dict__, protocol=pr.__dict__, vibration=vb.__dict__)
+        for n, p, pr, vb in scenes]), indent=1, default=float))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,8 +1,11 @@
 """Cost and quality of the pull-off error estimate: error_estimate = true (the second solve) vs "tail" (issue 13).
 
 For each scene and rtol (atol = 1e-3 rtol), the cycle-skipping method ("envelope") is timed
-without the estimate (one solve) and with each estimate method; the estimate's cost is the
-difference, as a ratio to the one solve (best of ``--repeat`` runs each). Its quality is
+without the estimate (one solve), and each estimate's own solves alone: the second solve at
+rtol/10; the tail at rtol/10 from its corrected start node (plus the second solve where the
+tail estimate falls back to full solves); refinement solves (issue 16) counted at the second
+solve's cost. Ratio = estimate s / solve s, best of ``--repeat`` runs each (more, up to 20,
+for runs of a few ms). Its quality is
 estimated error / true error, the true error |P(rtol) − P_ref| against a brute-force
 reference converged to 7 digits (dopri5 at rtol 1e-9, 1e-10, ... until two pull-offs agree to
 5e-8 relative). Quality is not judged where the true error is below 1e-7 relative (the
@@ -20,7 +23,7 @@ is drawn again.
 Run:  .venv/bin/python scripts/bench_estimate.py [--rtols 1e-5,1e-6,1e-7] [--random 12]
           [--seed 13] [--scenes study,rig,...] [--json bench-cache/bench_estimate.json]
 Prints one table (scene, rtol, solve s, estimate s and ratio, estimated and true error,
-quality) per estimate method, then the worst ratio and quality range of each.
+quality, full solves made for the estimate) per estimate method, then the worst ratio and quality range of each.
 """
 from __future__ import annotations
 
@@ -38,7 +41,8 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "scripts"))
 
 from vibrosweep.parameters import DimensionlessParameters, Protocol, Vibration  # noqa: E402
-from vibrosweep.solvers import SolverOptions, contact_resonance, solve  # noqa: E402
+from vibrosweep.solvers import HistoryOptions, SolverOptions, contact_resonance, solve  # noqa: E402
+from vibrosweep.solvers.envelope import solve_envelope, tail_error_estimate  # noqa: E402
 from vibrosweep.status import Status  # noqa: E402
 
 import bench_work_precision as bwp  # noqa: E402
@@ -90,9 +94,11 @@ def opts(rtol, estimate, how="second_solve"):
                          max_wall_seconds=1800)
 
 
-def best(fn, repeat):
+def best(fn, repeat, least=0.3):
+    """Best wall time of at least ``repeat`` calls (more, up to 20, while they total less
+    than ``least`` seconds), and the last call's value."""
     walls, out = [], None
-    for _ in range(repeat):
+    while len(walls) < repeat or (sum(walls) < least and len(walls) < 20):
         t = time.perf_counter()
         out = fn()
         walls.append(time.perf_counter() - t)
@@ -150,24 +156,36 @@ def main(argv=None):
             log(f"[{name}] no reference: {ref}")
             continue
         for rtol in rtols:
+            # the cost of each estimate's own solves, timed alone (a difference of two noisy
+            # wall times is not): the second solve at rtol/10, or the tail from its node
             w0, r0 = best(lambda: solve(p, pr, vb, opts(rtol, False)), a.repeat)
-            true = abs(r0.pull_off - ref["pull_off"])
+            w_second, _ = best(lambda: solve(p, pr, vb, opts(rtol / 10, False)), a.repeat)
+            record = {}
+            solve_envelope(p, pr, vb, opts(rtol, False), HistoryOptions(), tail_record=record)
+            w_tail = (best(lambda: tail_error_estimate(p, pr, vb, opts(rtol, False), record,
+                                                       math.inf), a.repeat)[0]
+                      if record else math.nan)
             for how in ("second_solve", "tail"):
-                w1, r1 = best(lambda: solve(p, pr, vb, opts(rtol, True, how)), a.repeat)
+                r1 = solve(p, pr, vb, opts(rtol, True, how))
+                fell_back = how == "tail" and (not record or "solved again" in r1.message)
+                full = int(how == "second_solve" or fell_back) + r1.n_escalations
+                # the estimate's cost: its own solves (the tail, plus the second solve where
+                # it fell back; escalations counted at the second solve's cost)
+                cost = ((0.0 if how == "second_solve" or not record else w_tail)
+                        + full * w_second)
                 est = r1.pull_off_error
+                true = abs(r1.pull_off - ref["pull_off"])  # of the reported pull-off
                 judged = true > REF_FLOOR * abs(ref["pull_off"])
-                row = dict(scene=name, rtol=rtol, how=how, solve_s=w0, est_s=w1 - w0,
-                           ratio=(w1 - w0) / w0, est=est, true=true,
+                row = dict(scene=name, rtol=rtol, how=how, solve_s=w0, est_s=cost,
+                           ratio=cost / w0, est=est, true=true,
                            quality=est / true if judged else math.nan,
-                           rel_true=true / abs(ref["pull_off"]),
-                           full_solves=int("solved again" in r1.message or how ==
-                                           "second_solve") + r1.n_escalations,
+                           rel_true=true / abs(ref["pull_off"]), full_solves=full,
                            skipped=r0.periods_skipped / max(r0.periods_skipped
                                                             + r0.periods_resolved, 1))
                 rows.append(row)
-                log(f"{name:16s} {rtol:.0e} {how:12s} solve {w0:.4f} est {w1 - w0:.4f} "
+                log(f"{name:16s} {rtol:.0e} {how:12s} solve {w0:.4f} est {cost:.4f} "
                     f"ratio {row['ratio']:.2f} est {est:.3g} true {true:.3g} "
-                    f"q {row['quality']:.3g} full {row['full_solves']}")
+                    f"q {row['quality']:.3g} full {full}")
     for how in ("second_solve", "tail"):
         print(f"\nerror_estimate_method = {how!r}")
         print(f"{'scene':16s} {'rtol':>6s} {'solve s':>8s} {'est. s':>8s} {'ratio':>6s} "

@@ -85,9 +85,9 @@ def _tail_cases(reference_cases):
 @pytest.mark.parametrize("rtol", [1e-5, 1e-7])
 @pytest.mark.parametrize("name", NAMES + list(TAIL_SCENES))
 def test_tail_estimate_is_within_a_factor_ten_of_the_true_error(reference_cases, name, rtol):
-    """error_estimate = "tail": the tail again at rtol/10 plus the tail from the start node
-    displaced by the macro-steps' propagated local error. Measured qualities (estimate / true
-    error) 0.74-1.3 on these scenes (docs/methods-envelope.md); a factor 10 is the issue's
+    """error_estimate = "tail": the tail again at rtol/10 from the start node corrected by the
+    macro-steps' propagated local error. Measured qualities (estimate / true error) 0.7-1.3
+    on these scenes (docs/methods-envelope.md); a factor 10 is the issue's
     bound and leaves room for the step sequence's noise. Where it is beyond the refinement
     bound the full solves decide (then the estimate is theirs), so the bound holds either way."""
     params, protocol, vibration, ref = _tail_cases(reference_cases)[name]
@@ -104,7 +104,7 @@ def test_tail_estimate_is_within_a_factor_ten_of_the_true_error(reference_cases,
 
 
 def test_tail_estimate_beyond_the_bound_is_refined_with_full_solves():
-    """At rtol 1e-6 the ζ = 1 scene's tail estimate (3.6e-3) is beyond max(100 rtol, 1e-4) P:
+    """At rtol 1e-6 the ζ = 1 scene's tail estimate (3.3e-3) is beyond max(100 rtol, 1e-4) P:
     the second solve at rtol/10 is made, and decides as with error_estimate = true."""
     params, protocol, vibration, _ = TAIL_SCENES["zeta 1, amplitude 0.01"]
     params = DimensionlessParameters(**params)

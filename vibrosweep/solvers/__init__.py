@@ -129,11 +129,11 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
     ``pull_off_error`` the largest difference seen.
 
     With ``options.error_estimate == "tail"`` and a run the cycle-skipping method ended in its
-    resolved tail, the second solve is replaced by two tails (:func:`~vibrosweep.solvers.
-    envelope.tail_error_estimate`): at rtol/10 from the tail's start node, and at rtol from
-    that node displaced by the macro-steps' propagated local error estimate; ``pull_off_error``
-    is the sum of the two pull-off changes. Only when that sum is within the bound above (and
-    both tails detached) is it reported; otherwise the second solve is made and the point is
+    resolved tail, the second solve is replaced by the tail alone
+    (:func:`~vibrosweep.solvers.envelope.tail_error_estimate`), at rtol/10 from the tail's
+    start node corrected by the macro-steps' propagated local error estimate;
+    ``pull_off_error`` is the pull-off's change. Only when it is within the bound above (and
+    the tail detached) is it reported; otherwise the second solve is made and the point is
     judged and refined exactly as with ``error_estimate = True`` (the message says so). A
     brute-force run (dopri5, rosenbrock, the envelope's fallback) gets the second solve.
 
@@ -162,15 +162,15 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
         return result
     cheap_note = ""
     if cheap and record and time.perf_counter() < deadline:
-        (s_tight, p_tight), (s_node, p_node) = tail_error_estimate(
-            params, protocol, vibration, options, record, deadline)
-        estimate = abs(p_tight - result.pull_off) + abs(p_node - result.pull_off)
+        s_tail, p_tail = tail_error_estimate(params, protocol, vibration, options, record,
+                                             deadline)
+        estimate = abs(p_tail - result.pull_off)
         bound = max(100 * options.rtol, ILL_CONDITIONED_FLOOR) * abs(result.pull_off)
-        if s_tight == Status.DETACHED and s_node == Status.DETACHED and estimate <= bound:
+        if s_tail == Status.DETACHED and estimate <= bound:
             return replace(result, pull_off_error=estimate,
                            wall_time=time.perf_counter() - start)
         # beyond the bound (or a tail that did not detach): full solves decide, as below
-        cheap_note = (f"; the tail estimate ({estimate:.3g}) was beyond the bound or a tail "
+        cheap_note = (f"; the tail estimate ({estimate:.3g}) was beyond the bound or the tail "
                       "did not detach: solved again at rtol/10")
         result = replace(result, message=result.message + cheap_note)
     if time.perf_counter() >= deadline:

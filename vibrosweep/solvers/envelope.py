@@ -570,26 +570,23 @@ class _EnvelopeRun:
 def tail_error_estimate(params: DimensionlessParameters, protocol: Protocol,
                         vibration: Vibration, options: SolverOptions, record: dict,
                         deadline: float) -> tuple:
-    """The two pull-offs of the cheap error estimate (``error_estimate_method = "tail"``).
+    """The cheap error estimate's solve (``error_estimate = "tail"``): the resolved tail again,
+    at rtol/10 and atol/10, from the node it started at (``record``, filled by
+    :func:`solve_envelope`, with the maxima of the moving average found before it) corrected
+    by the estimated state error there: the macro-steps' predictor–corrector local error
+    estimates (z − predictor)/(order + 1), each carried to the next node by the monodromy
+    matrix raised to the step (the linearised period map over the skipped periods). That
+    estimate is of the computed minus the exact node: the tail starts from node − error.
+    Its pull-off estimates the exact one, so |P − P_tail| sees both the tail's error and the
+    error the node carries into the tail (a tail redo from the uncorrected node sees only the
+    first: 200-500x too small on a short ζ = 1 scene; docs/methods-envelope.md).
 
-    From the node at which the run's resolved tail started (``record``, filled by
-    :func:`solve_envelope`), with the maxima of the moving average found before it:
-
-    * the tail again at rtol/10, atol/10 (the error of the resolved tail), and
-    * the tail at rtol from the node displaced by the estimated state error there: the
-      macro-steps' predictor–corrector local error estimates, each propagated to the next node
-      by the monodromy matrix raised to the step (the linearised period map over the skipped
-      periods). The pull-off's change is the error that the node carries into the tail.
-
-    Returns ((status, pull-off) of the first, (status, pull-off) of the second)."""
-    out = []
+    Returns (status, pull-off) of that tail."""
     tight = replace(options, rtol=max(options.rtol / 10, 1e-14),
-                    atol=max(options.atol / 10, 1e-16))
-    for opts, y in ((tight, record["y"]), (options, record["y"] + record["error"])):
-        ws = Workspace(params, protocol, vibration, opts, HistoryOptions())
-        ws.jump(record["t"], y)
-        ws.work[K.W_MAXM], ws.work[K.W_TMAXM], ws.work[K.W_AMAXM] = record["best"]
-        status = run_kernel(ws, opts, deadline, math.inf)
-        peak = float(ws.work[K.W_MAXM])
-        out.append((status, peak if status == Status.DETACHED else math.nan))
-    return tuple(out)
+                    atol=max(options.atol / 10, 1e-16), error_estimate=False)
+    ws = Workspace(params, protocol, vibration, tight, HistoryOptions())
+    ws.jump(record["t"], record["y"] - record["error"])
+    ws.work[K.W_MAXM], ws.work[K.W_TMAXM], ws.work[K.W_AMAXM] = record["best"]
+    status = run_kernel(ws, tight, deadline, math.inf)
+    peak = float(ws.work[K.W_MAXM])
+    return status, (peak if status == Status.DETACHED else math.nan)

@@ -20,8 +20,11 @@ bench-cache/estimate_refs.json): k, ζ log-uniform in [0.03, 1], α in [0.3, 1],
 "auto" picks); a draw that detaches at onset, or whose envelope run does not end in its tail,
 is drawn again.
 
+A second family (``--long N``, seed + 1) draws k in [0.03, 0.2] and r̃ in −[0.03, 0.3]
+(log-uniform): runs of 10^3-10^5 periods, where cycle skipping pays.
+
 Run:  .venv/bin/python scripts/bench_estimate.py [--rtols 1e-5,1e-6,1e-7] [--random 12]
-          [--seed 13] [--scenes study,rig,...] [--json bench-cache/bench_estimate.json]
+          [--long 0] [--seed 13] [--scenes study,rig,...] [--json bench-cache/bench_estimate.json]
 Prints one table (scene, rtol, solve s, estimate s and ratio, estimated and true error,
 quality, full solves made for the estimate) per estimate method, then the worst ratio and quality range of each.
 """
@@ -77,11 +80,14 @@ def key(p, pr, vb):
                        pr.unloading_start, vb.amplitude, vb.frequency])
 
 
-def draw(rng):
+def draw(rng, long=False):
+    """One random scene; ``long``: slower unloading on softer springs (runs of ~10^3-10^5
+    periods, where cycle skipping pays)."""
     lu = lambda a, b: float(np.exp(rng.uniform(np.log(a), np.log(b))))  # noqa: E731
-    p = DimensionlessParameters(k=lu(0.03, 1.0), zeta=lu(0.03, 1.0), v0=9.168e-4,
+    k, rate = (lu(0.03, 0.2), -lu(0.03, 0.3)) if long else (lu(0.03, 1.0), -lu(0.3, 5.0))
+    p = DimensionlessParameters(k=k, zeta=lu(0.03, 1.0), v0=9.168e-4,
                                 alpha=float(rng.uniform(0.3, 1.0)),
-                                preload=float(rng.uniform(-10, -2)), rate=-lu(0.3, 5.0))
+                                preload=float(rng.uniform(-10, -2)), rate=rate)
     pr = Protocol(5.0, float(rng.uniform(10, 30)))
     vb = Vibration(lu(0.01, 8.0), lu(1.5, 6.0) * contact_resonance(p))
     return p, pr, vb
@@ -110,6 +116,8 @@ def main(argv=None):
     ap.add_argument("--rtols", default="1e-5,1e-6,1e-7")
     ap.add_argument("--random", type=int, default=12)
     ap.add_argument("--seed", type=int, default=13)
+    ap.add_argument("--long", type=int, default=0,
+                    help="this many more random scenes of the long family (seed + 1)")
     ap.add_argument("--scenes", default="")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--ref-cache", default=str(REPO / "bench-cache" / "estimate_refs.json"))
@@ -143,6 +151,15 @@ def main(argv=None):
             continue
         drawn += 1
         scenes.append((f"random-{drawn}", p, pr, vb))
+    rng = np.random.default_rng(a.seed + 1)
+    drawn = 0
+    while drawn < a.long:
+        p, pr, vb = draw(rng, long=True)
+        r = solve(p, pr, vb, opts(1e-6, False))
+        if r.status != Status.DETACHED or "fallback" in r.method:
+            continue
+        drawn += 1
+        scenes.append((f"long-{drawn}", p, pr, vb))
     if a.scenes:
         keep = set(a.scenes.split(","))
         scenes = [s for s in scenes if s[0] in keep]

@@ -43,12 +43,12 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "scripts"))
 
-from vibrosweep.parameters import DimensionlessParameters, Protocol, Vibration  # noqa: E402
-from vibrosweep.solvers import HistoryOptions, SolverOptions, contact_resonance, solve  # noqa: E402
-from vibrosweep.solvers.envelope import solve_envelope, tail_error_estimate  # noqa: E402
-from vibrosweep.status import Status  # noqa: E402
+import bench_work_precision as bwp
 
-import bench_work_precision as bwp  # noqa: E402
+from vibrosweep.parameters import DimensionlessParameters, Protocol, Vibration
+from vibrosweep.solvers import HistoryOptions, SolverOptions, contact_resonance, solve
+from vibrosweep.solvers.envelope import solve_envelope, tail_error_estimate
+from vibrosweep.status import Status
 
 REF_LADDER = (1e-9, 1e-10, 1e-11, 1e-12)
 REF_AGREEMENT = 5e-8
@@ -83,7 +83,7 @@ def key(p, pr, vb):
 def draw(rng, long=False):
     """One random scene; ``long``: slower unloading on softer springs (runs of ~10^3-10^5
     periods, where cycle skipping pays)."""
-    lu = lambda a, b: float(np.exp(rng.uniform(np.log(a), np.log(b))))  # noqa: E731
+    lu = lambda a, b: float(np.exp(rng.uniform(np.log(a), np.log(b))))
     k, rate = (lu(0.03, 0.2), -lu(0.03, 0.3)) if long else (lu(0.03, 1.0), -lu(0.3, 5.0))
     p = DimensionlessParameters(k=k, zeta=lu(0.03, 1.0), v0=9.168e-4,
                                 alpha=float(rng.uniform(0.3, 1.0)),

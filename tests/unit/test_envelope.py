@@ -88,7 +88,9 @@ def test_tail_estimate_is_within_a_factor_ten_of_the_true_error(reference_cases,
     """error_estimate = "tail": the tail again at rtol/10 from the start node corrected by the
     macro-steps' propagated local error. Measured qualities (estimate / true error) 0.7-1.3
     on these scenes (docs/methods-envelope.md); a factor 10 is the issue's
-    bound and leaves room for the step sequence's noise. Where it is beyond the refinement
+    bound and leaves room for the step sequence's noise. On the ζ = 1 scene at rtol 1e-5 the
+    node's correction is what passes: the tail redo from the uncorrected node is 0.002 of the
+    true error. Where it is beyond the refinement
     bound the full solves decide (then the estimate is theirs), so the bound holds either way."""
     params, protocol, vibration, ref = _tail_cases(reference_cases)[name]
     options = SolverOptions(method="envelope", rtol=rtol, atol=rtol * 1e-3)

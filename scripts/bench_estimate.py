@@ -1,4 +1,5 @@
-"""Cost and quality of the pull-off error estimate: error_estimate = true (the second solve) vs "tail" (issue 13).
+"""Cost and quality of the pull-off error estimate (issue 13): error_estimate = true (the
+second solve at rtol/10) vs "tail".
 
 For each scene and rtol (atol = 1e-3 rtol), the cycle-skipping method ("envelope") is timed
 without the estimate (one solve), and each estimate's own solves alone: the second solve at
@@ -24,9 +25,12 @@ A second family (``--long N``, seed + 1) draws k in [0.03, 0.2] and r̃ in −[0
 (log-uniform): runs of 10^3-10^5 periods, where cycle skipping pays.
 
 Run:  .venv/bin/python scripts/bench_estimate.py [--rtols 1e-5,1e-6,1e-7] [--random 12]
-          [--long 0] [--seed 13] [--scenes study,rig,...] [--json bench-cache/bench_estimate.json]
+          [--long 0] [--seed 13] [--scenes study,rig,...]
+          [--json bench-cache/bench_estimate.json] [--repeat 3]
 Prints one table (scene, rtol, solve s, estimate s and ratio, estimated and true error,
-quality, full solves made for the estimate) per estimate method, then the worst ratio and quality range of each.
+quality, full solves made for the estimate) per estimate method, then the worst ratio and
+the quality range of each. The measured tables: docs/methods-envelope.md. ~5 min with
+--long 12 (the references are cached).
 """
 from __future__ import annotations
 

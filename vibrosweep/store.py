@@ -487,9 +487,7 @@ class ResultStore:
         box = tuple(slice(int(a), int(b)) for a, b in zip(lo, hi))
         at = tuple((indices - lo).T)
         shape = tuple(int(n) for n in hi - lo)
-        if int(np.prod(shape)) == len(prepared):  # the batch fills its box: nothing to read
-            self._write_full_box(file, prepared, box, at, shape)
-            return
+        full = int(np.prod(shape)) == len(prepared)  # the batch fills its box: no slab to read
         dsets = self._node_datasets(file)
         status = dsets["status"][box]
         if (status[at] != 0).any():  # a rewrite: the points are not done while they change
@@ -504,7 +502,7 @@ class ResultStore:
         for name, dset in dsets.items():
             if name == "status":
                 continue
-            slab = dset[box]
+            slab = np.empty(shape, self.variables[name].dtype) if full else dset[box]
             slab[at] = [p[1][name] for p in prepared]
             dset[box] = slab
         file.file.flush()  # everything else (raw data, the histories' metadata) reaches the OS
@@ -532,30 +530,6 @@ class ResultStore:
         if name in names:
             del file[f"{HISTORIES}/{name}"]
             names.discard(name)
-
-    def _write_full_box(self, file, prepared, box, at, shape) -> None:
-        """:meth:`_write_slab` for a batch whose points fill their bounding box: each
-        variable is written once, without reading the slab first."""
-        dsets = self._node_datasets(file)
-        if (dsets["status"][box] != 0).any():  # a rewrite: not done while they change
-            dsets["status"][box] = np.zeros(shape, np.int8)
-            file.file.flush()
-        for index, _, history, history_attrs in prepared:
-            if history:
-                self._write_history(file, index, history, history_attrs or {})
-            else:
-                self._drop_stale_history(file, index)
-        for name, dset in dsets.items():
-            if name == "status":
-                continue
-            slab = np.empty(shape, self.variables[name].dtype)
-            slab[at] = [p[1][name] for p in prepared]
-            dset[box] = slab
-        file.file.flush()
-        status = np.empty(shape, self.variables["status"].dtype)
-        status[at] = [p[1]["status"] for p in prepared]
-        dsets["status"][box] = status
-        file.file.flush()
 
     def _write_point(self, file, index, scalars, history, history_attrs) -> None:
         dsets = self._node_datasets(file)

@@ -35,6 +35,9 @@ POINT_VARIABLES = (
                   "period-averaged spring reaction over the last period before unloading"),
     PointVariable("abar_at_pull_off", "f8", "1",
                   "period-averaged contact radius at pull-off / a_r"),
+    PointVariable("mean_stress_at_pull_off", "f8", "1",
+                  "mean contact stress at pull-off, pull_off / (pi abar_at_pull_off^2), in "
+                  "pi R dgamma0 / a_r^2"),
     PointVariable("t_pull_off", "f8", "1", "dimensionless time of the pull-off (omega_n t)"),
     PointVariable("t_detach", "f8", "1", "dimensionless time of detachment (omega_n t)"),
     PointVariable("pull_off_error", "f8", "1",
@@ -72,6 +75,9 @@ POINT_VARIABLES = (
     PointVariable("abar_before_unload_mm", "f8", "mm",
                   "period-averaged contact radius before unloading", physical_only=True),
     PointVariable("t_detach_s", "f8", "s", "time of detachment after vibration onset",
+                  physical_only=True),
+    PointVariable("mean_stress_at_pull_off_MPa", "f8", "MPa",
+                  "mean tensile contact stress at pull-off, F_po / (pi a_po^2)",
                   physical_only=True),
 )
 
@@ -124,6 +130,7 @@ def point_values(result: PointResult, scales=None, vibration_on: float = 0.0,
         "abar_before_unload": result.abar_before_unload,
         "fbar_before_unload": result.fbar_before_unload,
         "abar_at_pull_off": result.abar_at_pull_off,
+        "mean_stress_at_pull_off": mean_stress(result.pull_off, result.abar_at_pull_off),
         "t_pull_off": result.t_pull_off,
         "t_detach": result.t_detach,
         "pull_off_error": result.pull_off_error,
@@ -147,7 +154,17 @@ def point_values(result: PointResult, scales=None, vibration_on: float = 0.0,
         values["pull_off_N"] = result.pull_off * scales.force
         values["abar_before_unload_mm"] = result.abar_before_unload * scales.radius * 1e3
         values["t_detach_s"] = (result.t_detach - vibration_on) * scales.time
+        values["mean_stress_at_pull_off_MPa"] = (values["mean_stress_at_pull_off"] * scales.force
+                                                 / scales.radius ** 2 * 1e-6)
     return values
+
+
+def mean_stress(pull_off: float, radius: float) -> float:
+    """Mean contact stress F / (π a²) [F_r / a_r²] of a force and a contact radius (the
+    paper's Fig. 7a inset at pull-off); NaN where either is undefined or the radius is 0."""
+    if not (math.isfinite(pull_off) and math.isfinite(radius)) or radius <= 0:
+        return math.nan
+    return pull_off / (math.pi * radius * radius)
 
 
 def _json_number(x):

@@ -1,6 +1,8 @@
 """The per-point variable table (vibrosweep.output.POINT_VARIABLES) against what is written and
 what docs/output.md documents."""
 import re
+
+import pytest
 from pathlib import Path
 
 from vibrosweep.output import POINT_VARIABLES, point_values, variables_for
@@ -51,3 +53,21 @@ def test_skipping_stop_codes_follow_the_envelope_method_s_phases():
     from vibrosweep.solvers.envelope import SKIPPING_STOPS
     assert list(SKIPPING_STOP_CODES) == list(SKIPPING_STOPS)
     assert sorted(SKIPPING_STOP_CODES.values()) == list(range(1, len(SKIPPING_STOPS) + 1))
+
+
+def test_the_mean_stress_at_pull_off_is_force_over_area_in_both_unit_systems():
+    """Against the JKR pull-off under load control (a^3 = 3/2 at F = 3/2, docs/model.md §3)
+    and the rig's scales computed by hand: 1.5 pi R dgamma0 over pi a^2."""
+    import math
+    a = 1.5 ** (1 / 3)
+    result = PointResult(status=Status.DETACHED, message="", pull_off=1.5, abar_at_pull_off=a)
+    _, scales = to_dimensionless(REFERENCE_RIG)
+    values = point_values(result, scales)
+    assert values["mean_stress_at_pull_off"] == pytest.approx(1.5 / (math.pi * a * a), rel=1e-15)
+    rig = REFERENCE_RIG
+    a_r = (3 * math.pi * rig.work_of_adhesion * rig.radius ** 2 / (4 * rig.modulus)) ** (1 / 3)
+    force = 1.5 * math.pi * rig.radius * rig.work_of_adhesion  # N
+    stress = force / (math.pi * (a * a_r) ** 2) / 1e6  # MPa
+    assert values["mean_stress_at_pull_off_MPa"] == pytest.approx(stress, rel=1e-12)
+    missing = point_values(PointResult(status=Status.TIME_LIMIT, message=""), scales)
+    assert math.isnan(missing["mean_stress_at_pull_off"])

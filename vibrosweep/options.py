@@ -43,14 +43,14 @@ class SolverOptions:
     max_steps : int
         Accepted-step budget of one run (status ``step_limit`` past it).
     error_estimate : bool or "tail"
-        Solve a detached run a second time at rtol/10 and atol/10: the difference is the
+        True: solve a detached run a second time at rtol/10 and atol/10: the difference is the
         pull-off error estimate. A difference beyond max(100 rtol, 1e-4) is refined at rtol/100
         and rtol/1000 before the point is judged (see :func:`vibrosweep.solvers.solve`): it
         is flagged ``ill_conditioned`` only when the pull-off keeps moving (or the second solve
         does not detach). When the second solve runs out of wall time or steps, the estimate
         is missing (NaN, not flagged).
 
-        ``"tail"`` (a cheaper estimate, not the default): for a run the cycle-skipping method
+        ``"tail"`` (the default, a cheaper estimate): for a run the cycle-skipping method
         ends in its resolved tail, only the tail is solved again, at rtol/10, from the node it
         started at corrected by the macro-steps' propagated local error estimates;
         ``pull_off_error`` is the pull-off's change (docs/methods-envelope.md, "A cheap error
@@ -66,7 +66,7 @@ class SolverOptions:
     atol: float = 1e-9
     max_wall_seconds: float = 600.0
     max_steps: int = 2_000_000_000
-    error_estimate: bool | str = True
+    error_estimate: bool | str = "tail"
 
     def __post_init__(self):
         _check(isinstance(self.error_estimate, bool) or self.error_estimate == "tail",

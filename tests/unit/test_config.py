@@ -141,7 +141,7 @@ def test_resolved_has_every_default(tmp_path):
     cfg = load_config(write(tmp_path, DIMENSIONLESS_TOML))
     assert cfg.resolved["solver"] == {"method": "auto", "rtol": 1e-6, "atol": 1e-9,
                                       "max_wall_seconds": 600.0, "max_steps": 2_000_000_000,
-                                      "error_estimate": True}
+                                      "error_estimate": "tail"}
     assert cfg.resolved["output"] == {"histories": "none", "raw_stride": 10,
                                       "raw_max_samples": 200_000}
     assert cfg.resolved["protocol"] == {"vibration_on": 50.0, "unloading_start": 100.0,

@@ -305,7 +305,8 @@ def test_the_second_solve_keeps_the_points_deadline_and_leaves_the_estimate_miss
     which would take ~30 s: it stops at the point's deadline, and the point keeps its status
     and pull-off with the error estimate missing, not flagged ill-conditioned."""
     _give_up_on(monkeypatch, {2})
-    res, elapsed = _timed_solve(SolverOptions(method="envelope", max_wall_seconds=BUDGET))
+    res, elapsed = _timed_solve(SolverOptions(method="envelope", max_wall_seconds=BUDGET,
+                                              error_estimate=True))  # the second-solve path
     assert res.status == Status.DETACHED and res.method == "envelope"
     assert math.isfinite(res.pull_off)
     assert math.isnan(res.pull_off_error) and not res.ill_conditioned

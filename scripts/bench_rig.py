@@ -48,14 +48,15 @@ def point_rows(repeats: int) -> list[tuple]:
                 SolverOptions(rtol=1e-9, atol=1e-12, error_estimate=True))
     rows = [("point, reference (rtol 1e-9)", 1e-9, ref.wall_time, None, ref.pull_off,
              f"estimate {ref.pull_off_error:.1e}")]
-    for estimate in (True, False):
+    for estimate in ("tail", True, False):  # the default, the second solve, none
         options = replace(cfg.solver, error_estimate=estimate)
         walls, result = [], None
         for _ in range(repeats):
             t = time.perf_counter()
             result = solve(cfg.params, cfg.protocol, vib, options)
             walls.append(time.perf_counter() - t)
-        rows.append((f"point, {result.method}, estimate {'on' if estimate else 'off'}",
+        label = {"tail": "tail (default)", True: "second solve", False: "off"}[estimate]
+        rows.append((f"point, {result.method}, estimate {label}",
                      options.rtol, min(walls), statistics.median(walls), result.pull_off,
                      f"err {(result.pull_off - ref.pull_off) / ref.pull_off:+.1e}"))
     return rows
@@ -65,7 +66,7 @@ def grid_rows(repeats: int) -> list[tuple]:
     rows = []
     with tempfile.TemporaryDirectory() as folder:
         out = Path(folder) / "rig.h5"
-        for estimate in ("true", "false"):
+        for estimate in ('"tail"', "true", "false"):
             walls = []
             for _ in range(repeats):
                 t = time.perf_counter()
@@ -75,7 +76,9 @@ def grid_rows(repeats: int) -> list[tuple]:
                 walls.append(time.perf_counter() - t)
                 if done.returncode != 0:
                     raise SystemExit(f"vibrosweep run failed: {done.stderr.strip()}")
-            rows.append((f"21-point grid, -j 2, estimate {'on' if estimate == 'true' else 'off'}",
+            label = {'"tail"': "tail (default)", "true": "second solve",
+                     "false": "off"}[estimate]
+            rows.append((f"21-point grid, -j 2, estimate {label}",
                          1e-6, min(walls), statistics.median(walls), None, "whole command"))
         walls = []
         for _ in range(repeats):
@@ -95,11 +98,11 @@ def main() -> int:
     load0 = os.getloadavg()[0]
     started = time.strftime("%H:%M:%S")
     rows = point_rows(args.repeats) + grid_rows(args.grid_repeats)
-    print(f"{'what':42s} | {'rtol':>6s} | {'best s':>7s} | {'median s':>8s} | "
+    print(f"{'what':46s} | {'rtol':>6s} | {'best s':>7s} | {'median s':>8s} | "
           f"{'pull-off':>11s} | error vs reference")
-    print("-" * 42 + "-+-" + "-+-".join("-" * n for n in (6, 7, 8, 11)) + "-+-" + "-" * 18)
+    print("-" * 46 + "-+-" + "-+-".join("-" * n for n in (6, 7, 8, 11)) + "-+-" + "-" * 18)
     for what, rtol, best, median, pull_off, note in rows:
-        print(f"{what:42s} | {'' if rtol is None else f'{rtol:.0e}':>6s} | {best:7.3f} | "
+        print(f"{what:46s} | {'' if rtol is None else f'{rtol:.0e}':>6s} | {best:7.3f} | "
               f"{'' if median is None else f'{median:.3f}':>8s} | "
               f"{'' if pull_off is None else f'{pull_off:.7g}':>11s} | {note}")
     print(f"started {started}, 1-min load {load0:.2f} -> {os.getloadavg()[0]:.2f} on "

@@ -287,13 +287,9 @@ def _run(cfg, output, overwrite, n_jobs, as_json, quiet):
 
 def _summary_of_file(cfg, output):
     """The RunSummary of a finished file (after a Ctrl-C that came once every point was in)."""
-    from .runner import RunSummary, _summaries, open_store
+    from .runner import open_store, summarize
     with open_store(cfg, output) as store:
-        final = _summaries(cfg, store)
-    from .runner import FAILED
-    failed = sum(m.counts.get(s.label, 0) for m in final for s in FAILED)
-    return RunSummary(str(output), tuple(final), 0, 0, failed,
-                      sum(m.ill_conditioned for m in final))
+        return summarize(cfg, store)
 
 
 def _checked_execution(execution, quiet):

@@ -322,13 +322,20 @@ def run_config(cfg: RunConfig, output=None, *, jobs: int = 2, overwrite: bool = 
     image = None
     with store:
         computed, copied = _compute(cfg, store, jobs, reporter, where)
-        final = _summaries(cfg, store)
         if output is None:
             image = store.image()
+        return summarize(cfg, store, computed, copied, image)
+
+
+def summarize(cfg: RunConfig, store: ResultStore, computed: int = 0, copied: int = 0,
+              image: bytes | None = None) -> RunSummary:
+    """The :class:`RunSummary` of the open file ``store`` of ``cfg`` (every model), with the
+    counts of what this run computed and copied."""
+    final = _summaries(cfg, store)
     failed = sum(m.counts.get(s.label, 0) for m in final for s in FAILED)
     ill = sum(m.ill_conditioned for m in final)
-    return RunSummary(str(output) if output is not None else None, tuple(final), computed,
-                      copied, failed, ill, image)
+    output = None if store.path is None else str(store.path)
+    return RunSummary(output, tuple(final), computed, copied, failed, ill, image)
 
 
 def _summaries(cfg: RunConfig, store: ResultStore) -> list[ModelSummary]:

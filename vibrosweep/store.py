@@ -454,9 +454,10 @@ class ResultStore:
                                                      for i, sl in zip(index, box)):
                             del histories[name]
                             self._history_names(file).discard(name)
+                dsets = self._node_datasets(file)
                 for name, value in scalars.items():
                     if name != "status":
-                        file[name][box] = value
+                        dsets[name][box] = value
                 file.file.flush()
                 status[box] = scalars["status"]
                 file.file.flush()

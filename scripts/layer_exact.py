@@ -76,9 +76,10 @@ def limits():
              / x ** 3 / lim for x in (10.0, 20.0, 40.0)]
         r1 = [2 * r[1] - r[0], 2 * r[2] - r[1]]
         thin[bonded] = {"ratios": r, "richardson": (4 * r1[1] - r1[0]) / 3}
-    return {"beta1": b1, "second_order": {"no_slip": small[True], "frictionless": small[False],
-                                        "beta1_squared": b1 * b1},
-                "thin_cubic": {"no_slip_3pi_16": thin[True], "frictionless_3pi_64": thin[False]}}
+    return {"beta1": b1,
+            "second_order": {"no_slip": small[True], "frictionless": small[False],
+                             "beta1_squared": b1 * b1},
+            "thin_cubic": {"no_slip_3pi_16": thin[True], "frictionless_3pi_64": thin[False]}}
 
 
 def main(argv=None):

@@ -39,7 +39,7 @@ identity, subtracted analytically)::
     K21 = (2/π) ∫ M12 sin ξt cos ξs dξ,         K22 = (2/π) ∫ (M22 − 1) sin ξt sin ξs dξ.
 
 Load P = 2π p̃(0) = 2π ∫_0^a φ ds; the half-space (K = 0) gives φ = E*δ/π, P = 2E* a δ. The
-kernels are sums over a composite Gauss–Legendre rule in ξ on [0, XI_MAX] (M − I < 1e-28
+kernels are sums over a composite Gauss–Legendre rule in ξ on [0, XI_MAX] (|M − I| < 1e-27
 beyond), the equations are solved by Nyström's method on Gauss–Legendre nodes in s.
 
 The Hertzian contact. Frictionless: the problem is path independent; a smooth edge (bounded
@@ -58,11 +58,13 @@ a test of the build-up). δ'(a') = (2a'/R) F(a') with F a Chebyshev series, coll
 least squares; the edge behaviour 1 − w ∝ √(a − a') is integrated with a' = a(1 − v²).
 
 Closed-form checks (tests/unit/test_layer_exact.py): to first order in x, K11 ≈ (2/π)∫(M11 − 1)
-and the coupling enters at O(x³), so for both contacts 1/f_c = 1 + β1 x + O(x²),
-f_δ = 1 − (2/3) β1 x + O(x²) with β1 = −(2/π)∫_0^∞ (M11(t) − 1) dt = 1.12695…
-(:func:`linear_coefficient`); for x → ∞ the lubrication limits 1/f_c → (3π/16) x³ (no-slip)
-and (3π/64) x³ (frictionless: a free-slip surface passes 4× the flux), f_δ → 1/4 (the
-thin-film pressure 3μ/h³ (δ r²/4 − r⁴/(32R)) + c with p(a) = p'(a) = 0).
+and the coupling enters at O(x³), so for both contacts 1/f_c = 1/(1 − β1 x) + O(x³)
+= 1 + β1 x + β1² x² + O(x³) and f_δ = 1 − (2/3) β1 x + O(x²), with
+β1 = −(2/π)∫_0^∞ (M11(t) − 1) dt = 1.12695… (:func:`linear_coefficient`); for x → ∞ the
+lubrication limits 1/f_c → (3π/16) x³ (no-slip) and (3π/64) x³ (frictionless: a free-slip
+surface passes 4× the flux). The frictionless f_δ → 1/4 (the thin-film pressure
+p = c − (3μ/h³)(δ r²/4 − r⁴/(32R)) with p(a) = p'(a) = 0) is approached slowly (0.284 at
+x = 20) and not tested.
 """
 from __future__ import annotations
 
@@ -73,8 +75,9 @@ import numpy as np
 from numpy.polynomial import chebyshev as cheb
 from numpy.polynomial.legendre import leggauss
 from scipy.integrate import quad
+from scipy.special import j0
 
-#: Upper limit of the ξ integrals [1/h]: |M − I| < 8 t² e^{−2t} < 1e-28 beyond it.
+#: Upper limit of the ξ integrals [1/h]: |M − I| ≈ 4 t² e^{−2t} < 1e-27 beyond it.
 XI_MAX = 36.0
 
 
@@ -210,7 +213,6 @@ class Punch:
         u_z = (2/π)[∫_0^a φ ds/√(r² − s²) + ∫_0^∞ ((M11 − 1) p̃ + M12 q̃) J0(ξr) dξ]. The first
         integral with φ(a) and φ'(a)(s − a) subtracted in closed form, the rest with
         s = a sin θ."""
-        from scipy.special import j0
         r = np.atleast_1d(np.asarray(r, dtype=float))
         a = self.radius
         pa, dpa = self.phi_at(a, column)[0], self.dphi_at(a, column)[0]

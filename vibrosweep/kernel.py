@@ -72,7 +72,9 @@ MODEL_SIZE = 18
 
 # ---- options array layout -------------------------------------------------------------------
 O_RTOL, O_ATOL, O_HIST_MODE, O_RAW_MAX, O_IMPLICIT_ONLY, O_SPEED_HI = range(6)
-OPTIONS_SIZE = 6
+#: relative gap g of the drop record W_TABOVE (0: not kept; see _record_moving_average)
+O_DROP_GAP = 6
+OPTIONS_SIZE = 7
 HIST_NONE, HIST_AVERAGED, HIST_RAW = 0, 1, 2
 
 # ---- float workspace layout -----------------------------------------------------------------
@@ -86,6 +88,10 @@ HIST_NONE, HIST_AVERAGED, HIST_RAW = 0, 1, 2
 W_VOPEN, W_VCLOSE, W_RMS_PO, W_TBEYOND, W_TOBS = range(21, 26)
 #: time at which the strength criterion was met (NaN while it is not)
 W_TSTRENGTH = 27
+#: with opts[O_DROP_GAP] = g > 0: the last node times at which the moving average was within
+#: g |max|, g/10 |max| and g/100 |max| of its maximum so far (after each, every node is more
+#: than that below the maximum): the drop record of _record_moving_average
+W_TABOVE, W_TABOVE_10, W_TABOVE_100 = 28, 29, 30
 WORK_SIZE = 31
 # ---- integer workspace layout ---------------------------------------------------------------
 (I_STEPS, I_REJECTED, I_RHS, I_STIFF, I_JAC, I_RING_N, I_RING_LO, I_HIST_N, I_RAW_N,
@@ -640,6 +646,16 @@ def _record_moving_average(t1, y1, f1, a1, da1, m, opts, work, iwork, ring):
         work[W_VCLOSE] = ring[n - 1, R_VCLOSE]
         work[W_TBEYOND] = ring[n - 1, R_TBEYOND]
         work[W_TOBS] = ring[n - 1, R_TOBS]
+    gap = opts[O_DROP_GAP]
+    if gap > 0.0:
+        below = work[W_MAXM] - mf
+        size = abs(work[W_MAXM])
+        if below <= gap * size:
+            work[W_TABOVE] = t1
+            if below <= 0.1 * gap * size:
+                work[W_TABOVE_10] = t1
+                if below <= 0.01 * gap * size:
+                    work[W_TABOVE_100] = t1
     work[W_M2] = work[W_M1]
     work[W_TM2] = work[W_TM1]
     work[W_A2] = work[W_A1]
@@ -1036,3 +1052,113 @@ def one_period(y, t0, t1, m, opts, stats, steps, replay):
     stats[P_H] = h
     stats[P_NREC] = nrec if nrec <= steps.shape[0] else -1
     return OP_OK
+
+
+# ---- the cycle-skipping method's corrector, compiled -----------------------------------------
+#: Layout of the ``norm`` argument of :func:`corrector_newton`: the scaled norm of
+#: :class:`vibrosweep.solvers.periodic.StateNorm` (its rtol, atol, X̃_b, f̃).
+N_RTOL, N_ATOL, N_AMPLITUDE, N_FREQUENCY = range(4)
+#: Return codes of :func:`corrector_newton`.
+CN_CONVERGED, CN_MAP_FAILED, CN_SINGULAR, CN_NOT_CONVERGED = range(4)
+
+
+@njit(cache=True)
+def state_norm(vec, ref, norm):
+    """:class:`vibrosweep.solvers.periodic.StateNorm` of ``vec`` relative to ``ref`` (same
+    operations in the same order): sqrt(mean((v_i/s_i)²)), s = atol + rtol (S, f̃ S, |ã_ref|),
+    S = max(|x̃_ref|, |x̃'_ref|/f̃, X̃_b)."""
+    rtol = norm[N_RTOL]
+    atol = norm[N_ATOL]
+    f = norm[N_FREQUENCY]
+    size = max(max(abs(ref[0]), abs(ref[1]) / f), norm[N_AMPLITUDE])
+    q0 = vec[0] / (atol + rtol * size)
+    q1 = vec[1] / (atol + rtol * (size * f))
+    q2 = vec[2] / (atol + rtol * abs(ref[2]))
+    return math.sqrt((q0 * q0 + q1 * q1 + q2 * q2) / 3.0)
+
+
+@njit(cache=True)
+def _period_map(z, y, t0, t1, m, opts, stats, steps, replay):
+    """One period from the physical state z with the sensitivity starting as the identity
+    (:class:`vibrosweep.solvers.periodic.PeriodMap`): :func:`one_period` on y."""
+    for i in range(3):
+        y[i] = z[i]
+    y[3] = 0.0
+    y[4] = 0.0
+    for i in range(9):
+        y[5 + i] = 1.0 if i % 4 == 0 else 0.0
+    return one_period(y, t0, t1, m, opts, stats, steps, replay)
+
+
+@njit(cache=True)
+def corrector_newton(z, known, weight, t0, t1, m, opts, stats, steps, y, mono, norm,
+                     iterations, first_update_bound, updates):
+    """Newton's method for the cycle-skipping corrector Φ(Z) = known + weight · Z
+    (:meth:`vibrosweep.solvers.envelope._EnvelopeRun.corrector`), Φ the period map over
+    [t0, t1] (:func:`one_period` with the sensitivity): Z ← Z + dZ with
+    (M − weight I) dZ = −(Φ(Z) − known − weight Z), M the monodromy matrix at Z, until
+    ‖dZ‖ < 0.05 in :func:`state_norm`, or after the first update already when
+    ‖dZ‖ ≤ ``first_update_bound`` (the caller's bound from the iteration's observed
+    quadratic convergence: the next update would be below 0.05; 0 never). The first
+    evaluation chooses the inner steps, the others replay them (a replay that fails chooses
+    afresh, as PeriodMap does). ``updates`` (``iterations``) receives ‖dZ‖ of each update.
+
+    z (3) is updated in place; y (VARIATIONAL_SIZE) is scratch; mono (3×3) receives M at the
+    last evaluation. Returns (code, ā, F̄_k, evaluations): code :data:`CN_CONVERGED` (then ā,
+    F̄_k are the period averages at that evaluation, as M), :data:`CN_MAP_FAILED`,
+    :data:`CN_SINGULAR` or :data:`CN_NOT_CONVERGED`."""
+    period = t1 - t0
+    mat = np.empty((3, 3))
+    res = np.empty(3)
+    dz = np.empty(3)
+    evaluations = 0
+    for it in range(iterations):
+        replay = it > 0
+        code = _period_map(z, y, t0, t1, m, opts, stats, steps, replay)
+        evaluations += 1
+        if replay and code != OP_OK:
+            code = _period_map(z, y, t0, t1, m, opts, stats, steps, False)
+            evaluations += 1
+        if code != OP_OK:
+            return CN_MAP_FAILED, math.nan, math.nan, evaluations
+        for i in range(3):
+            res[i] = -(y[i] - (known[i] + weight * z[i]))
+            for j in range(3):
+                mono[i, j] = y[5 + 3 * i + j]
+                mat[i, j] = mono[i, j] - weight if i == j else mono[i, j]
+        if not solve3(mat, res, dz):
+            return CN_SINGULAR, math.nan, math.nan, evaluations
+        for i in range(3):
+            z[i] += dz[i]
+        size = state_norm(dz, z, norm)
+        updates[it] = size
+        if size < 0.05 or (it == 0 and size <= first_update_bound):
+            return CN_CONVERGED, y[4] / period, y[3] / period, evaluations
+    return CN_NOT_CONVERGED, math.nan, math.nan, evaluations
+
+
+@njit(cache=True)
+def propagate_error(mono, power, error, local, out):
+    """out = mono^power · error + local (3×3 mono, power ≥ 0, by repeated squaring): a node's
+    estimated state error carried over a macro-step of ``power`` periods, plus the step's own
+    local error estimate."""
+    base = mono.copy()
+    acc = np.eye(3)
+    tmp = np.empty((3, 3))
+    p = power
+    while p > 0:
+        if p & 1:
+            for i in range(3):
+                for j in range(3):
+                    tmp[i, j] = (acc[i, 0] * base[0, j] + acc[i, 1] * base[1, j]
+                                 + acc[i, 2] * base[2, j])
+            acc[:, :] = tmp
+        p >>= 1
+        if p:
+            for i in range(3):
+                for j in range(3):
+                    tmp[i, j] = (base[i, 0] * base[0, j] + base[i, 1] * base[1, j]
+                                 + base[i, 2] * base[2, j])
+            base[:, :] = tmp
+    for i in range(3):
+        out[i] = acc[i, 0] * error[0] + acc[i, 1] * error[1] + acc[i, 2] * error[2] + local[i]

@@ -45,17 +45,26 @@ def test_a_smooth_scene_is_refined_not_flagged(scene):
     assert "refined:" in res.message and "reported from the solve at rtol 1e-09" in res.message
 
 
-def test_a_smooth_scene_the_envelope_method_gets_within_1e4_is_reported_unrefined():
-    """ζ = 1, α = 1, X̃_b = 0.01: the envelope method is off by 1.0e-4 (brute force at the
-    same rtol by 2e-7): a 325-period run whose tail starts from a macro-step node carrying the
-    macro tolerance (100 rtol) in the slow crack mode. Its two solves differ by 0.998e-4
-    relative, inside the threshold: not refined, not flagged, and the estimate is the true
-    error to 2 %."""
+def test_a_smooth_scene_the_envelope_method_gets_within_1e4_is_reported_honestly():
+    """ζ = 1, α = 1, X̃_b = 0.01: the envelope method's first solve is off by ~1e-4 (brute
+    force at the same rtol by 2e-7): a 325-period run whose tail starts from a macro-step node
+    carrying the macro tolerance (100 rtol) in the slow crack mode, which the short tail does
+    not damp. That is at the refinement bound max(100 rtol, 1e-4): the first two solves
+    differed by 0.998e-4 with the macro-step controller of 8c84a55 (reported unrefined, the
+    estimate the true error to 2 %) and by 1.3e-4 with the present one (refined to the
+    converged value). Either branch must be honest: unrefined, the estimate is the true error
+    to 2 %; refined, the reported value is converged within its estimate; never flagged."""
     converged = 32.633305
     res = solve(_params(dict(zeta=1.0, alpha=1.0, rate=-5.0)), PROTOCOL, Vibration(0.01, 16.62))
-    assert res.method == "envelope" and not res.ill_conditioned and res.n_escalations == 0
-    assert res.pull_off == pytest.approx(converged, rel=1.1e-4)
-    assert res.pull_off_error == pytest.approx(abs(res.pull_off - converged), rel=0.02)
+    assert res.method == "envelope" and not res.ill_conditioned
+    true_error = abs(res.pull_off - converged)
+    if res.n_escalations == 0:
+        assert res.pull_off == pytest.approx(converged, rel=1.1e-4)
+        assert res.pull_off_error == pytest.approx(true_error, rel=0.02)
+    else:
+        assert "refined:" in res.message
+        assert true_error <= max(res.pull_off_error, 1e-7 * converged)
+        assert res.pull_off == pytest.approx(converged, rel=1e-6)
 
 
 def test_a_pull_off_that_keeps_moving_stays_ill_conditioned():

@@ -156,8 +156,10 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
     cheap = options.error_estimate == "tail"
     record: dict = {}
     if cheap and method is solve_envelope:
+        # the drop record's gap: ten times the bound beyond which the estimate is refused
         result = method(params, protocol, vibration, options, history, deadline=deadline,
-                        tail_record=record)
+                        tail_record=record,
+                        drop_gap=10 * max(100 * options.rtol, ILL_CONDITIONED_FLOOR))
     else:
         result = method(params, protocol, vibration, options, history, deadline=deadline)
     if not (options.error_estimate and result.status in PULL_OFF_STATUSES):
@@ -239,8 +241,8 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
     ladder = ", ".join(f"{r.pull_off:.7g} at rtol {o.rtol:.0e}" for o, r in solves)
     (o_last, last), (_, prev) = solves[-1], solves[-2]
     if agreements == 2:
-        message = (last.message + f"; refined: {ladder}; reported from the solve at rtol "
-                   f"{o_last.rtol:.0e}")
+        message = (last.message + cheap_note + f"; refined: {ladder}; reported from the solve "
+                   f"at rtol {o_last.rtol:.0e}")
         return replace(last, pull_off_error=abs(last.pull_off - prev.pull_off),
                        ill_conditioned=False, wall_time=wall, n_escalations=escalations,
                        history=result.history, message=message)

@@ -154,6 +154,30 @@ class Workspace:
         self.iwork[K.I_RING_N] = 1
         self.iwork[K.I_RING_LO] = 0
 
+    def snapshot(self) -> tuple:
+        """Copies of the integrator's whole state (state, stages, work arrays, the ring's
+        nodes): what :meth:`restore` needs to continue this run from here in another
+        workspace of the same model (e.g. at tighter tolerances). Histories are not kept."""
+        n = int(self.iwork[K.I_RING_N])
+        return (self.y.copy(), self.k.copy(), self.work.copy(), self.iwork.copy(),
+                self.ring[:n].copy())
+
+    def restore(self, snapshot: tuple) -> None:
+        """Continue from a :meth:`snapshot` of a workspace of the same model; this
+        workspace's tolerances and history options stay its own (no history is recorded
+        from the snapshot's past)."""
+        y, k, work, iwork, ring = snapshot
+        self.y[:] = y
+        self.k[:] = k
+        self.work[:] = work
+        self.iwork[:] = iwork
+        self.iwork[K.I_HIST_N] = 0
+        self.iwork[K.I_RAW_N] = 0
+        self.iwork[K.I_RAW_COUNT] = 0
+        while self.ring.shape[0] < ring.shape[0] + 1:
+            self.grow_ring()
+        self.ring[:ring.shape[0]] = ring
+
     def grow_ring(self):
         self.ring = np.concatenate([self.ring, np.empty_like(self.ring)])
 

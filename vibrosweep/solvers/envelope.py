@@ -85,6 +85,26 @@ DWELL_PREDICTED_TRIES = 2
 N_KINK = 15
 #: Largest real Floquet multiplier beyond which the rest is resolved (the fold is at +1).
 MU_SWITCH = 0.9
+#: Past MU_SWITCH the macro-steps go on towards the fold (_EnvelopeRun.fold_step) while the
+#: node's estimated error, damped by the fold, stays below this fraction of the inner
+#: tolerance ...
+FOLD_NODE_ERROR = 0.3
+#: ... the fold is at least this many periods ahead, the next macro-step can be at least
+#: FOLD_MIN_STEP periods long, and μ is below MU_SWITCH_MAX.
+FOLD_MIN_PERIODS = 40.0
+FOLD_MIN_STEP = 8.0
+#: Nodes before the current one in the square-root law's fit (_EnvelopeRun.fold_ahead).
+FOLD_FIT_NODES = 3
+MU_SWITCH_MAX = 0.98
+#: The error estimate's tail (tail_error_estimate) starts from a checkpoint this many
+#: periods before the predicted fold that an error made before it decays by this factor
+#: by the fold (_EnvelopeRun.checkpoint_time) ...
+CHECKPOINT_DAMPING = 0.1
+#: ... at least this many periods before the fold ...
+CHECKPOINT_MIN_PERIODS = 20.0
+#: ... when the tail's start node carries an estimated error, damped by the fold, below this
+#: fraction of the inner tolerance (else from the node, corrected by its error).
+CHECKPOINT_NODE_ERROR = FOLD_NODE_ERROR
 #: With a multiplier μ0 already above MU_SWITCH at the first node, switch once 1 − μ has
 #: shrunk to this fraction of 1 − μ0.
 FOLD_GAP_RATIO = 0.5
@@ -102,6 +122,13 @@ H_START = 8
 MAX_GROWTH = 3.0
 #: Newton iterations of the corrector before the macro-step is cut.
 NEWTON_ITERATIONS = 6
+#: The corrector stops after one update once this many two-update iterations showed their
+#: quadratic convergence constant κ ...
+KAPPA_OBSERVATIONS = 3
+#: ... with this safety factor on the largest κ seen, and iterates fully on every
+#: KAPPA_REFRESH-th corrector (_EnvelopeRun.first_update_bound).
+KAPPA_SAFETY = 4.0
+KAPPA_REFRESH = 6
 #: Tail restarts from an earlier node before falling back to brute force.
 MAX_REDOS = 2
 #: Phases that can stop skipping early (``PointResult.skipping_stopped``; "" when none did).
@@ -150,20 +177,25 @@ def _lagrange_weights(nodes, x):
 def solve_envelope(params: DimensionlessParameters, protocol: Protocol, vibration: Vibration,
                    options: SolverOptions = SolverOptions(),
                    history: HistoryOptions = HistoryOptions(),
-                   deadline: float | None = None, tail_record: dict | None = None) -> PointResult:
+                   deadline: float | None = None, tail_record: dict | None = None,
+                   drop_gap: float = 0.0) -> PointResult:
     """Cycle-skipping solve of one run (see the module docstring).
 
     ``deadline`` (a ``time.perf_counter()`` value; default max_wall_seconds from now) is the
     wall-clock limit of the whole run, the brute-force fallback included. ``tail_record``, a
     dict, receives what :func:`tail_error_estimate` needs (the tail's start node and the
-    macro-steps' propagated local error there) when the run detached in its resolved tail;
-    it stays empty when the run fell back to brute force."""
+    macro-steps' propagated local error there, the tail's checkpoint and drop record) when the
+    run detached in its resolved tail; it stays empty when the run fell back to brute force.
+    ``drop_gap`` (relative, > 0 with ``tail_record``) is the gap of the tail's drop record:
+    the last time the moving average was within drop_gap |P| of its maximum, after which the
+    estimate's tail need not run (:func:`tail_error_estimate`)."""
     deadline = wall_deadline(options, deadline)
     if vibration.amplitude == 0.0:
         return replace(solve_dopri5(params, protocol, vibration, options, history, deadline),
                        method="envelope(no vibration: dopri5)")
     wall0 = time.perf_counter()
-    run = _EnvelopeRun(params, protocol, vibration, options, history, wall0, deadline)
+    run = _EnvelopeRun(params, protocol, vibration, options, history, wall0, deadline,
+                       drop_gap if tail_record is not None else 0.0)
     result = run.solve()
     if tail_record is not None and result is not None and run.tail_start is not None:
         tail_record.update(run.tail_start)
@@ -196,7 +228,8 @@ def _unseen_speeds(before, speeds0, speeds1, periods, period):
 
 
 class _EnvelopeRun:
-    def __init__(self, params, protocol, vibration, options, history, wall0, deadline):
+    def __init__(self, params, protocol, vibration, options, history, wall0, deadline,
+                 drop_gap=0.0):
         self.params, self.protocol, self.vibration = params, protocol, vibration
         self.options, self.history = options, history
         self.wall0 = wall0
@@ -208,8 +241,18 @@ class _EnvelopeRun:
         self.t_u = protocol.unloading_start
         self.t_end = self.ws.m[K.M_TEND]
         macro = max(MACRO_RTOL_FACTOR, MACRO_RTOL_MIN / options.rtol)
+        self.macro_factor = macro  # the macro tolerance in units of the inner one
+        self.fold = None  # the fold ahead of the tail's start node (fold_ahead), if known
+        self.drop_gap = drop_gap  # relative gap of the tail's drop record (kernel.W_TABOVE)
         self.scale = StateNorm(macro * options.rtol, macro * options.atol,
                                vibration.amplitude, vibration.frequency)
+        # the corrector's Newton: correctors made, the largest observed ‖dZ2‖/‖dZ1‖² and the
+        # number of such observations (first_update_bound)
+        self.correctors = 0
+        self.kappa = 0.0
+        self.kappa_seen = 0
+        self.norm = np.array([macro * options.rtol, macro * options.atol,
+                              vibration.amplitude, vibration.frequency])  # the same, compiled
         self.resolved_time = 0.0
         self.skipped_periods = 0.0
         self.macro_steps = 0
@@ -367,25 +410,42 @@ class _EnvelopeRun:
         return z, True, None, None
 
     def corrector(self, past, n_new, z):
-        """Newton for Z with Φ(Z) = P(n_new + 1), P through the ``past`` nodes and (n_new, Z).
+        """Newton for Z with Φ(Z) = P(n_new + 1), P through the ``past`` nodes and (n_new, Z)
+        (compiled: :func:`vibrosweep.kernel.corrector_newton`; the first evaluation chooses
+        the inner steps, the iterations replay them).
 
         Returns (converged, Z, monodromy, mean ā, mean F̄_k) at the solution."""
         w = _lagrange_weights([n for n, _ in past] + [n_new], n_new + 1)
         known = sum(wk * yk for wk, (_, yk) in zip(w[:-1], past))
-        for it in range(NEWTON_ITERATIONS):
-            # the first evaluation chooses the inner steps; the iterations replay them
-            code, yz, mono, abar, fbar = self.phi(z, n_new, replay=it > 0)
-            if code != K.OP_OK:
-                return False, z, None, None, None
-            residual = yz - (known + w[-1] * z)
-            try:
-                dz = np.linalg.solve(mono - w[-1] * _EYE, -residual)
-            except np.linalg.LinAlgError:
-                return False, z, None, None, None
-            z = z + dz
-            if self.scale(dz, z) < 0.05:
-                return True, z, mono, abar, fbar
-        return False, z, None, None, None
+        phi = self.phi
+        z = np.array(z, dtype=float)
+        mono = np.empty((3, 3))
+        updates = np.full(NEWTON_ITERATIONS, np.nan)
+        code, abar, fbar, evaluations = K.corrector_newton(
+            z, known, w[-1], phi.time(n_new), phi.time(n_new + 1), phi.m, phi.opts,
+            phi.stats, phi.steps, phi.y, mono, self.norm, NEWTON_ITERATIONS,
+            self.first_update_bound(), updates)
+        phi.evaluations += evaluations
+        self.correctors += 1
+        if code != K.CN_CONVERGED:
+            return False, z, None, None, None
+        if updates[0] > 0.0 and updates[1] == updates[1]:  # two updates: κ = ‖dZ2‖/‖dZ1‖²
+            self.kappa = max(self.kappa, updates[1] / updates[0] ** 2)
+            self.kappa_seen += 1
+        return True, z, mono, abar, fbar
+
+    def first_update_bound(self):
+        """The ‖dZ‖ up to which the corrector may stop after its first update: Newton on the
+        replayed (fixed Runge–Kutta) period map converges quadratically, ‖dZ2‖ ≤ κ ‖dZ1‖², so
+        with κ the largest ratio observed in this run (times :data:`KAPPA_SAFETY`) the second
+        update would be below the 0.05 of the convergence test when ‖dZ1‖ ≤ sqrt(0.05 / κ).
+        0 (the full iteration) until :data:`KAPPA_OBSERVATIONS` such ratios were seen, and on
+        every :data:`KAPPA_REFRESH`-th corrector, which keeps κ up to date. Measured on the rig
+        grid and the study scene: κ ≤ 5e-3, ‖dZ2‖ ≤ 0.037 with ‖dZ1‖ up to 9; nearly every
+        corrector converged in two evaluations, of which the second only confirmed."""
+        if self.kappa_seen < KAPPA_OBSERVATIONS or self.correctors % KAPPA_REFRESH == 0:
+            return 0.0
+        return math.sqrt(0.05 / (KAPPA_SAFETY * max(self.kappa, 1e-12)))
 
     def macro_and_tail(self, nodes):
         """Macro-steps from the last resolved node, then the tail.
@@ -416,6 +476,10 @@ class _EnvelopeRun:
         reanchors = 0
         ring_last = 0.0  # the slowest ringing multiplier |μ| at the last node, if it dominates
         stop = None  # why the macro-steps ended before the fold, if they did
+        rejected_last = False  # the last macro-step attempt failed its error test
+        fold_prev = []  # (node, largest real multiplier) of the accepted nodes
+        fold_cap = math.inf  # the longest macro-step towards the fold (fold_step)
+        accepted_last = None  # (step, error) of the last accepted order-2 step
         while True:
             limit = self.over_budget()
             if limit is not None:
@@ -514,7 +578,11 @@ class _EnvelopeRun:
                             startup_fail = (err, float(np.abs(np.linalg.eigvals(mono)).max()))
                     h = max(h / 4.0, 2.0)
                     continue
-                h /= 4.0
+                # cut by the error's own factor when the corrector converged (order 2: the
+                # local error scales as h³), by 4 when Newton failed
+                cut = (max(0.2, 0.9 * err ** (-1.0 / 3.0)) if err > 1.0 else 0.25)
+                h *= cut
+                rejected_last = True
                 if h < 2:
                     stop = ("macro-steps", f"{test}; the step cut to {h:.2g} periods")
                     if ring_last > RINGING_SLOW and reanchors < MAX_REANCHORS:
@@ -548,8 +616,9 @@ class _EnvelopeRun:
             self.node_speeds[n_new] = speeds
             smooth.append((n_new, z))
             e_old = self.node_error.get(n0, np.zeros(3))
-            self.node_error[n_new] = (np.linalg.matrix_power(mono, n_new - n0) @ e_old
-                                      + local)
+            e_new = np.empty(3)
+            K.propagate_error(mono, n_new - n0, e_old, local, e_new)
+            self.node_error[n_new] = e_new
             self.envelope_rows.append((self.t(n_new) + 0.5 * self.T, abar, fbar))
             mu_real = mu[np.abs(mu.imag) < 1e-9].real
             mu_top = mu_real.max() if mu_real.size else -1.0
@@ -561,17 +630,35 @@ class _EnvelopeRun:
             # the fold: a real multiplier on its way to +1. A slow mode that starts near 1
             # (small amplitudes: the radius relaxes over ~100 periods) is followed until the
             # gap 1 − μ has halved.
-            if mu_top > max(MU_SWITCH, 1.0 - FOLD_GAP_RATIO * (1.0 - mu_first)):
-                break
+            if mu_first > MU_SWITCH:
+                if mu_top > 1.0 - FOLD_GAP_RATIO * (1.0 - mu_first):
+                    break
+            elif mu_top > MU_SWITCH:
+                fold = self.fold_ahead(fold_prev[-FOLD_FIT_NODES:], n_new, mu_top)
+                fold_cap = self.fold_step(fold, n_new, z, mu_top)
+                if fold_cap < FOLD_MIN_STEP:
+                    self.fold = fold
+                    break
+            fold_prev.append((n_new, mu_top))
             if not startup:  # the start-up's first-order error does not steer h
                 fac = 0.9 * err ** (-1.0 / 3.0) if err > 0 else MAX_GROWTH
-                h = h * min(MAX_GROWTH, max(0.25, fac))
+                if accepted_last is not None and err > 0:
+                    # predictive controller (Gustafsson 1994; Hairer & Wanner II, IV.8): the
+                    # error's trend over the last two accepted steps (it grows steadily as the
+                    # fold nears, which the plain controller lags behind)
+                    h_prev, err_prev = accepted_last
+                    fac *= (h / h_prev) * (err_prev / err) ** (1.0 / 3.0)
+                accepted_last = (h, err) if err > 0 else None
+                # no growth right after a rejection (Hairer, Nørsett & Wanner I, II.4)
+                h = h * min(1.0 if rejected_last else MAX_GROWTH, max(0.25, fac))
+                h = min(h, fold_cap)
                 if h < 2:
                     stop = ("macro-steps", f"the step-size controller asks for {h:.2g} "
                             f"periods (error {err:.3g} x tolerance)")
                     if ring_last > RINGING_SLOW and reanchors < MAX_REANCHORS:
                         continue
                     break
+            rejected_last = False
         if reanchors:
             self.notes.append(f"macro-steps restarted {reanchors}x after resolving a slowly "
                               "decaying ringing")
@@ -589,6 +676,74 @@ class _EnvelopeRun:
             smooth = []
         return self.tail([anchor] + smooth, best_before_tail)
 
+    def fold_ahead(self, previous, n, mu):
+        """The fold ahead of node n by the square-root law, or None.
+
+        Near the fold the largest real multiplier follows (1 − μ)² = c² (n_f − n) (a
+        saddle-node of the period map drifting slowly with the unloading). A least-squares
+        line through (m, (1 − μ_m)²) of the ``previous`` nodes (m, μ_m) and node n gives the
+        slope c² and the fold Δ = (1 − μ)²/c² periods ahead of n. A state error e at node n
+        then decays by Π μ = exp(−∫ c sqrt(n_f − m) dm) = exp(−(2/3)(1 − μ) Δ) before the
+        fold, and one made Κ periods before the fold by exp(−(2/3) c Κ^(3/2)).
+
+        Returns dict(n, ahead=Δ, c, damping=(2/3)(1 − μ)Δ) or None when fewer than two nodes
+        or no falling gap (slope ≤ 0) show such a law."""
+        points = [(m, (1.0 - mu_m) ** 2) for m, mu_m in previous if m < n] + [(n, (1.0 - mu) ** 2)]
+        if len(points) < 2:
+            return None
+        xs = np.array([p[0] - n for p in points], dtype=float)
+        gs = np.array([p[1] for p in points])
+        xm, gm = xs.mean(), gs.mean()
+        denominator = float(((xs - xm) ** 2).sum())
+        slope = -float(((xs - xm) * (gs - gm)).sum()) / denominator if denominator > 0 else 0.0
+        if not slope > 0.0:
+            return None
+        ahead = (1.0 - mu) ** 2 / slope
+        return dict(n=n, ahead=ahead, c=math.sqrt(slope), damping=(2.0 / 3.0) * (1.0 - mu) * ahead)
+
+    def checkpoint_time(self, n_start, y_start):
+        """Where the estimate's tail may start instead of the tail's start node n_start: Κ
+        periods before the fold the square-root law predicts (:meth:`fold_ahead`), Κ such that
+        an error made before it decays by :data:`CHECKPOINT_DAMPING` by the fold,
+        Κ = (ln(1/CHECKPOINT_DAMPING) · 3/(2c))^(2/3), at least :data:`CHECKPOINT_MIN_PERIODS`.
+        None (the estimate starts at the node) without a fold prediction for n_start, when the
+        node's own estimated error (the macro-steps' propagated local errors, in units of the
+        inner tolerance) is not damped below :data:`CHECKPOINT_NODE_ERROR` by the fold (the
+        estimate must then see it), or when the checkpoint would be less than a period after
+        the node."""
+        fold = self.fold
+        if self.drop_gap <= 0.0 or fold is None or fold["n"] != n_start:
+            return None
+        error = self.scale(self.node_error.get(n_start, np.zeros(3)), y_start)
+        if error * self.macro_factor * math.exp(-fold["damping"]) > CHECKPOINT_NODE_ERROR:
+            return None
+        lead = max(CHECKPOINT_MIN_PERIODS,
+                   (math.log(1.0 / CHECKPOINT_DAMPING) * 1.5 / fold["c"]) ** (2.0 / 3.0))
+        periods = fold["ahead"] - lead
+        if periods < 1.0:
+            return None
+        return self.t(n_start) + math.floor(periods) * self.T
+
+    def fold_step(self, fold, n, z, mu):
+        """The longest macro-step from node n (state z), whose largest real multiplier μ is
+        past :data:`MU_SWITCH`, towards the fold; below :data:`FOLD_MIN_STEP` the macro-steps
+        hand over to the resolved tail here.
+
+        The next node must keep the damping of its error by the fold: its estimated error
+        e (the macro-steps' propagated local errors, in units of the inner tolerance; each
+        step's is about the last's, the macro tolerance) decays by exp(−(2/3) c Δ^(3/2)) over
+        the Δ periods to the fold (:meth:`fold_ahead`), which must take it below
+        :data:`FOLD_NODE_ERROR`: Δ ≥ (1.5 ln(e / FOLD_NODE_ERROR) / c)^(2/3), and at least
+        :data:`FOLD_MIN_PERIODS`. 0 without a square-root law (``fold`` None) or with μ past
+        :data:`MU_SWITCH_MAX`."""
+        if fold is None or mu >= MU_SWITCH_MAX:
+            return 0.0
+        error = self.scale(self.node_error.get(n, np.zeros(3)), z) * self.macro_factor
+        needed = FOLD_MIN_PERIODS
+        if error > FOLD_NODE_ERROR:
+            needed = max(needed, (1.5 * math.log(error / FOLD_NODE_ERROR) / fold["c"]) ** (2 / 3))
+        return fold["ahead"] - needed
+
     def tail(self, node_list, best_before_tail):
         ws = self.ws
         for redo in range(MAX_REDOS + 1):
@@ -600,16 +755,38 @@ class _EnvelopeRun:
                 ws.jump(t_start, y_start, self.unseen_at.get(n_start))
                 # the periods after the restart node are resolved now, not skipped
                 self.skipped_periods = self.skipped_at.get(n_start, self.skipped_periods)
-            status = self.resolve_to(math.inf)
+            # what the estimate's tail (tail_error_estimate) may skip: a checkpoint of the
+            # integration shortly before the fold, and the last time the moving average was
+            # within drop_gap of its maximum
+            ws.opts[K.O_DROP_GAP] = self.drop_gap
+            ws.work[K.W_TABOVE:K.W_TABOVE_100 + 1] = math.nan
+            t_check = self.checkpoint_time(n_start, y_start) if redo == 0 else None
+            snapshot = None
+            status = None
+            if t_check is not None:
+                status = self.resolve_to(t_check)
+                if status is None:
+                    snapshot = ws.snapshot()
+            if status is None:
+                status = self.resolve_to(math.inf)
             if status == Status.TIME_LIMIT:
                 self.judge_stop()
             if status not in PULL_OFF_STATUSES:
                 return self.finish(status)
             if ws.work[K.W_TMAXM] > t_start + 2.0 * self.T:
+                if snapshot is not None and not ws.work[K.W_TMAXM] > t_check + 2.0 * self.T:
+                    snapshot = None  # the maximum came before the checkpoint's window
                 self.tail_start = dict(n=n_start, t=t_start, y=np.array(y_start, dtype=float),
                                        best=tuple(best_before_tail),
                                        error=np.array(self.node_error.get(n_start,
-                                                                          np.zeros(3))))
+                                                                          np.zeros(3))),
+                                       snapshot=snapshot, status=status,
+                                       drop_gap=self.drop_gap,
+                                       pull_off=float(ws.work[K.W_MAXM]),
+                                       t_above=[float(ws.work[K.W_TABOVE_100]),
+                                                float(ws.work[K.W_TABOVE_10]),
+                                                float(ws.work[K.W_TABOVE])],
+                                       t_detach=float(ws.work[K.W_TDET]))
                 if redo:
                     self.notes.append(f"tail restarted {redo}x from an earlier node")
                 self.judge_stop()
@@ -649,23 +826,67 @@ class _EnvelopeRun:
 def tail_error_estimate(params: DimensionlessParameters, protocol: Protocol,
                         vibration: Vibration, options: SolverOptions, record: dict,
                         deadline: float) -> tuple:
-    """The cheap error estimate's solve (``error_estimate = "tail"``): the resolved tail again,
-    at rtol/10 and atol/10, from the node it started at (``record``, filled by
-    :func:`solve_envelope`, with the maxima of the moving average found before it) corrected
-    by the estimated state error there: the macro-steps' predictor–corrector local error
-    estimates (z − predictor)/(order + 1), each carried to the next node by the monodromy
-    matrix raised to the step (the linearised period map over the skipped periods). That
-    estimate is of the computed minus the exact node: the tail starts from node − error.
-    Its pull-off estimates the exact one, so |P − P_tail| sees both the tail's error and the
-    error the node carries into the tail (a tail redo from the uncorrected node sees only the
-    first: 200-500x too small on a short ζ = 1 scene; docs/methods-envelope.md).
+    """The cheap error estimate's solve (``error_estimate = "tail"``): the stretch of the
+    resolved tail that decides the pull-off again, at rtol/10 and atol/10 (``record``, filled
+    by :func:`solve_envelope`).
 
-    Returns (status, pull-off) of that tail."""
+    Where it starts:
+
+    - at the tail's checkpoint (``record["snapshot"]``: the whole integrator state Κ periods
+      before the fold the square-root law predicts, :meth:`_EnvelopeRun.checkpoint_time`),
+      continued at the tighter tolerances. An error the first solve made before the
+      checkpoint decays by at least :data:`CHECKPOINT_DAMPING` by the fold, so the
+      estimate sees ≥ ~90 % of the error that reaches the pull-off (measured 0.84–0.93 of
+      the full tail's on the rig at Κ ≈ 60–80; docs/methods-envelope.md). Only where the
+      node's own error is damped to below :data:`CHECKPOINT_NODE_ERROR` × rtol by the fold;
+    - else at the tail's start node, corrected by the estimated state error there: the
+      macro-steps' predictor–corrector local error estimates (z − predictor)/(order + 1), each
+      carried to the next node by the monodromy matrix raised to the step (the linearised
+      period map over the skipped periods). That estimate is of the computed minus the exact
+      node: the tail starts from node − error. Its pull-off estimates the exact one, so
+      |P − P_tail| sees both the tail's error and the error the node carries into the tail (a
+      tail redo from the uncorrected node sees only the first: 200-500x too small on a short
+      ζ = 1 scene; docs/methods-envelope.md).
+
+    Where it ends: at detachment, or earlier by the first solve's drop record
+    (``record["t_above"]``): the last times t_g its moving average was within g |P| of its
+    maximum P, for g = drop_gap/100, drop_gap/10, drop_gap. After t_g the first solve's moving
+    average stays more than g |P| below P up to detachment. The tighter solve runs to
+    t_g + T̃ for the smallest g first; its maximum P' cannot lie later when the two solves'
+    moving averages differ there by less than g |P| / 2, which is taken to hold when
+    |P − P'| ≤ g |P| / 10 (their difference at the maximum, with a margin of 5 for its growth
+    over the stretch after it). Otherwise the run goes on to the next g, and to detachment
+    after the last. drop_gap is ten times the bound beyond which an estimate is refused.
+
+    Returns (status, pull-off) of that tail (the first solve's status where it stopped
+    before detachment)."""
     tight = replace(options, rtol=max(options.rtol / 10, 1e-14),
                     atol=max(options.atol / 10, 1e-16), error_estimate=False)
     ws = Workspace(params, protocol, vibration, tight, HistoryOptions())
-    ws.jump(record["t"], record["y"] - record["error"])
-    ws.work[K.W_MAXM], ws.work[K.W_TMAXM], ws.work[K.W_AMAXM] = record["best"]
-    status = run_kernel(ws, tight, deadline, math.inf)
+    snapshot = record.get("snapshot")
+    if snapshot is not None:
+        ws.restore(snapshot)
+        ws.opts[K.O_DROP_GAP] = 0.0
+    else:
+        ws.jump(record["t"], record["y"] - record["error"])
+        ws.work[K.W_MAXM], ws.work[K.W_TMAXM], ws.work[K.W_AMAXM] = record["best"]
+    period = float(ws.period)
+    stops = []  # (t_g + T̃, g) for the drop record's gaps, smallest first
+    if record.get("status") == Status.DETACHED:
+        for factor, t_above in zip((0.01, 0.1, 1.0), record["t_above"]):
+            if math.isfinite(t_above) and t_above + period < record["t_detach"]:
+                stops.append((t_above + period, factor * record["drop_gap"]))
+    pull_off = record["pull_off"]
+    status = None
+    for t_stop, gap in stops:
+        if t_stop <= ws.work[K.W_T]:
+            continue
+        status = run_kernel(ws, tight, deadline, t_stop)
+        if status is not None:  # detached (or out of budget) before the stop
+            break
+        if abs(ws.work[K.W_MAXM] - pull_off) <= 0.1 * gap * abs(pull_off):
+            return record["status"], float(ws.work[K.W_MAXM])
+    if status is None:
+        status = run_kernel(ws, tight, deadline, math.inf)
     peak = float(ws.work[K.W_MAXM])
     return status, (peak if status in PULL_OFF_STATUSES else math.nan)

@@ -1,5 +1,7 @@
 """The periodic-orbit tools (:mod:`vibrosweep.solvers.periodic`) against independent values:
 the norm's closed form and a long brute-force integration onto the dwell's periodic orbit."""
+import math
+
 import numpy as np
 import pytest
 
@@ -48,3 +50,18 @@ def test_a_period_map_that_stops_is_reported_as_failed():
     norm = StateNorm(1e-6, 1e-9, vibration.amplitude, vibration.frequency)
     fp = fixed_point(phi, ws.y[:3].copy(), 0, norm, 1.0, 8)
     assert fp.outcome == "failed" and fp.z is None and fp.code != K.OP_OK
+
+
+def test_a_failed_fixed_point_search_says_why_and_keeps_the_last_residual():
+    """The message of a dwell whose Newton iteration stopped names the period map's reason
+    and the last residual evaluated, not NaN (a user met "residual nan x tolerance" on a
+    layer point whose Newton step left the contact's domain)."""
+    from vibrosweep.solvers.periodic import FixedPoint, describe_failure
+
+    left = FixedPoint("failed", None, None, math.nan, 12.5, K.OP_LEFT_DOMAIN, 2)
+    assert describe_failure(left) == ("failed: the period map left the contact's domain at "
+                                      "Newton's iterate 2 (last residual 12.5 x tolerance)")
+    first = FixedPoint("failed", None, None, math.nan, math.nan, K.OP_COLLAPSE, 1)
+    assert "nan" not in describe_failure(first) and "collapsed" in describe_failure(first)
+    singular = FixedPoint("failed", None, None, math.nan, 3.0, K.OP_OK, 4)
+    assert "singular" in describe_failure(singular)

@@ -63,7 +63,7 @@ from .. import kernel as K
 from ..parameters import DimensionlessParameters, Protocol, Vibration
 from ..status import PULL_OFF_STATUSES, Status
 from .dopri5 import Workspace, result_from_workspace, run_kernel, solve_dopri5, wall_deadline
-from .periodic import PeriodMap, StateNorm, fixed_point
+from .periodic import PeriodMap, StateNorm, describe_failure, fixed_point
 from .result import HistoryOptions, PointResult, SolverOptions
 
 #: Periods resolved after vibration onset before the dwell's fixed point is sought.
@@ -393,8 +393,7 @@ class _EnvelopeRun:
         fp = fixed_point(self.phi, y_start, n, self.scale, 1e-3, NEWTON_ITERATIONS + 2)
         if not fp.converged:
             return None, fp.outcome == "not_converged", (
-                f"Newton for the fixed point {fp.outcome.replace('_', ' ')} "
-                f"(residual {fp.residual:.3g} x tolerance)"), None
+                f"Newton for the fixed point {describe_failure(fp)}"), None
         z, rho = fp.z, fp.multiplier
         if not rho < 1.0:
             return None, False, f"the periodic orbit is unstable (multiplier {rho:.4g})", None

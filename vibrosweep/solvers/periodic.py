@@ -123,7 +123,8 @@ class FixedPoint:
     z : state (x̃, x̃', ã) at period n [-], the last iterate (None when failed).
     monodromy : M at z (3×3) [-], None when failed.
     multiplier : ρ = max |eig M| [-] when converged, else NaN.
-    residual : ‖Φ(z) − z‖ in the given norm at the last evaluation [-] (NaN when failed).
+    residual : ‖Φ(z) − z‖ in the given norm at the last evaluation that succeeded [-] (NaN
+        when the first one failed).
     code : the period map's code of the last evaluation.
     iterations : period-map evaluations made.
     """
@@ -157,8 +158,8 @@ def fixed_point(phi: PeriodMap, y_start, n: int, norm: StateNorm, tolerance: flo
     residual_norm = math.nan
     for it in range(max_iterations):
         code, y1, mono, _, _ = phi(z, n, replay=it > 0)
-        if code != K.OP_OK:
-            return FixedPoint("failed", None, None, math.nan, math.nan, code, it + 1)
+        if code != K.OP_OK:  # the residual of the previous iterate, NaN at the first
+            return FixedPoint("failed", None, None, math.nan, residual_norm, code, it + 1)
         residual = y1 - z
         residual_norm = norm(residual, z)
         if residual_norm < tolerance:
@@ -172,4 +173,24 @@ def fixed_point(phi: PeriodMap, y_start, n: int, norm: StateNorm, tolerance: flo
                       max_iterations)
 
 
-__all__ = ["PeriodMap", "StateNorm", "FixedPoint", "fixed_point", "PERIOD_MAP_MAX_RTOL"]
+#: What a period-map code other than OP_OK means, for messages.
+PERIOD_MAP_CODES = {K.OP_LEFT_DOMAIN: "the period map left the contact's domain",
+                    K.OP_COLLAPSE: "the period map's step size collapsed",
+                    K.OP_DETACHED: "the contact vanished within the period"}
+
+
+def describe_failure(fp: FixedPoint) -> str:
+    """Why :func:`fixed_point` did not converge, in words: the outcome, the period map's code
+    when it stopped, and the last residual evaluated."""
+    what = fp.outcome.replace("_", " ")
+    if fp.outcome == "failed" and fp.code in PERIOD_MAP_CODES:
+        what += f": {PERIOD_MAP_CODES[fp.code]} at Newton's iterate {fp.iterations}"
+    elif fp.outcome == "failed":
+        what += ": M − I is singular"
+    if math.isfinite(fp.residual):
+        what += f" (last residual {fp.residual:.3g} x tolerance)"
+    return what
+
+
+__all__ = ["PeriodMap", "StateNorm", "FixedPoint", "fixed_point", "describe_failure",
+           "PERIOD_MAP_MAX_RTOL"]

@@ -51,16 +51,18 @@ def test_a_smooth_scene_the_envelope_method_gets_within_1e4_is_reported_honestly
     carrying the macro tolerance (100 rtol) in the slow crack mode, which the short tail does
     not damp. That is at the refinement bound max(100 rtol, 1e-4): the first two solves
     differed by 0.998e-4 with the macro-step controller of 8c84a55 (reported unrefined, the
-    estimate the true error to 2 %) and by 1.3e-4 with the present one (refined to the
-    converged value). Either branch must be honest: unrefined, the estimate is the true error
-    to 2 %; refined, the reported value is converged within its estimate; never flagged."""
+    estimate the true error to 2 %) and by 0.87e-4 with the present one (macro tolerance
+    30 rtol: unrefined, the estimate the true error to 6 %, the second solve carrying 30 ×
+    1e-7 of its own in the slow mode, ~3 % of the first's error). Either branch must be
+    honest: unrefined, the estimate is the true error to 10 %; refined, the reported value
+    is converged within its estimate; never flagged."""
     converged = 32.633305
     res = solve(_params(dict(zeta=1.0, alpha=1.0, rate=-5.0)), PROTOCOL, Vibration(0.01, 16.62))
     assert res.method == "envelope" and not res.ill_conditioned
     true_error = abs(res.pull_off - converged)
     if res.n_escalations == 0:
         assert res.pull_off == pytest.approx(converged, rel=1.1e-4)
-        assert res.pull_off_error == pytest.approx(true_error, rel=0.02)
+        assert res.pull_off_error == pytest.approx(true_error, rel=0.1)
     else:
         assert "refined:" in res.message
         assert true_error <= max(res.pull_off_error, 1e-7 * converged)

@@ -111,9 +111,17 @@ FOLD_GAP_RATIO = 0.5
 #: Macro-steps only follow stable orbits whose ringing multipliers (negative or complex: period
 #: doubling, slow ringing) lie inside this radius.
 MU_ABS_MAX = 0.998
-#: Macro-step error tolerance relative to the inner ``rtol`` ...
-MACRO_RTOL_FACTOR = 100.0
-#: ... and its smallest value: the period map's noise floor (its adaptive step sequence
+#: Macro-step error tolerance relative to the inner ``rtol`` (30: with the error-based cut of a
+#: rejected step and the predictive controller the accepted steps sit closer to the
+#: tolerance than with the former cut by 4 at 100; 30 gives back that controller's errors on
+#: the bench scenes, at 20–40 % fewer right-hand sides: docs/methods-envelope.md) ...
+MACRO_RTOL_FACTOR = 30.0
+#: The two start-up (backward-Euler) steps after the kink pass their error test up to this
+#: many rtol (the macro tolerance before it became 30 rtol: the kink's transient in their
+#: first-order error does not shrink with a tighter test, it only makes the start-up fail, as
+#: on the high-frequency scene at rtol 1e-5) ...
+STARTUP_RTOL_FACTOR = 100.0
+#: ... and the macro tolerance's smallest value: the period map's noise floor (its adaptive step sequence
 #: changes from node to node) is ~1e-8 relative; below it the start-up fails at any step.
 MACRO_RTOL_MIN = 1e-7
 #: Macro-step, in periods, of the two start-up (backward-Euler) steps after the kink.
@@ -242,6 +250,9 @@ class _EnvelopeRun:
         self.t_end = self.ws.m[K.M_TEND]
         macro = max(MACRO_RTOL_FACTOR, MACRO_RTOL_MIN / options.rtol)
         self.macro_factor = macro  # the macro tolerance in units of the inner one
+        # the start-up's (backward-Euler) steps pass their test up to STARTUP_RTOL_FACTOR
+        # rtol, in units of the macro tolerance
+        self.startup_limit = max(STARTUP_RTOL_FACTOR, MACRO_RTOL_MIN / options.rtol) / macro
         self.fold = None  # the fold ahead of the tail's start node (fold_ahead), if known
         self.drop_gap = drop_gap  # relative gap of the tail's drop record (kernel.W_TABOVE)
         self.scale = StateNorm(macro * options.rtol, macro * options.atol,
@@ -566,7 +577,8 @@ class _EnvelopeRun:
                 divisor = len(basis) if len(smooth) >= 2 else 2
                 local = (z - pred) / divisor
                 err = self.scale(z - pred, z) / divisor
-                ok = err <= 1.0
+                # the start-up's first-order steps are held to the former macro tolerance
+                ok = err <= (self.startup_limit if len(smooth) < 2 else 1.0)
                 test = f"predictor-corrector error {err:.3g} x tolerance"
             if not ok:
                 self.macro_rejected += 1

@@ -22,19 +22,26 @@ Phases of one run (each decision is counted in the result):
 3. **Kink** — unloading starts: full resolution through t̃_u and :data:`N_KINK` more periods.
 4. **Macro-steps** — an implicit, BDF-like corrector of order 2: the new node Z at n + H must
    satisfy Φ(Z) = P(n + H + 1), with P the quadratic through the two previous nodes and Z;
-   solved by Newton with J = ∂Φ/∂Y − ℓ I (ℓ the Lagrange weight of Z). The predictor is the
-   quadratic through the last three nodes; the predictor–corrector difference is the local error
-   estimate that sets H (as in variable-step BDF codes). An explicit macro-step would be
-   unstable: the dominant multiplier is about −0.85, an envelope eigenvalue near −1.85/T̃.
+   solved by Newton with J = ∂Φ/∂Y − ℓ I (ℓ the Lagrange weight of Z), compiled
+   (:func:`vibrosweep.kernel.corrector_newton`), stopping after one update when the run's
+   observed quadratic convergence allows (:meth:`_EnvelopeRun.first_update_bound`). The
+   predictor is the quadratic through the last three nodes; the predictor–corrector
+   difference is the local error estimate that sets H (as in variable-step BDF codes; a
+   rejected step is cut by its error's factor, the accepted ones follow Gustafsson's
+   predictive controller). An explicit macro-step would be unstable: the dominant multiplier is about −0.85, an envelope eigenvalue near −1.85/T̃.
    The first two steps from the resolved anchor are backward-Euler start-up steps; their
    error does not steer H. When they fail their error test even at two periods, the anchor
    still carries the kink's transient: more periods are resolved and the start-up retried
    (:data:`KINK_EXTENSIONS` times). Φ is evaluated at inner rtol ≤
    :data:`~vibrosweep.solvers.periodic.PERIOD_MAP_MAX_RTOL`, where its monodromy is right.
-5. **Tail** — pull-off is a fold of the periodic orbit (a real multiplier → +1): once the
-   largest real multiplier passes :data:`MU_SWITCH` (or, when it starts above that, once its
-   gap to 1 has shrunk by :data:`FOLD_GAP_RATIO`), or Newton fails, everything to detachment
-   is integrated at full resolution, where the maximum of the moving average is found exactly
+5. **Tail** — pull-off is a fold of the periodic orbit (a real multiplier → +1). Past
+   :data:`MU_SWITCH` the gap follows the fold's square-root law (1 − μ)² ∝ n_f − n, which
+   predicts the fold and how much an error at a node is damped before it
+   (:meth:`_EnvelopeRun.fold_ahead`); the macro-steps go on while the next node's estimated
+   error, so damped, stays below :data:`FOLD_NODE_ERROR` rtol (:meth:`_EnvelopeRun.fold_step`).
+   When the largest real multiplier starts above MU_SWITCH (a slow mode), the switch comes once
+   its gap to 1 has shrunk by :data:`FOLD_GAP_RATIO`. Then, or when Newton fails, everything
+   to detachment is integrated at full resolution, where the maximum of the moving average is found exactly
    as by the brute-force method. If that maximum lies at the very start of the tail, the switch
    came too late: the tail is redone from an earlier node (at most :data:`MAX_REDOS` times),
    then the whole run falls back to brute force.
@@ -847,9 +854,10 @@ def tail_error_estimate(params: DimensionlessParameters, protocol: Protocol,
       before the fold the square-root law predicts, :meth:`_EnvelopeRun.checkpoint_time`),
       continued at the tighter tolerances. An error the first solve made before the
       checkpoint decays by at least :data:`CHECKPOINT_DAMPING` by the fold, so the
-      estimate sees ≥ ~90 % of the error that reaches the pull-off (measured 0.84–0.93 of
-      the full tail's on the rig at Κ ≈ 60–80; docs/methods-envelope.md). Only where the
-      node's own error is damped to below :data:`CHECKPOINT_NODE_ERROR` × rtol by the fold;
+      estimate sees most of the error that reaches the pull-off (measured on the rig: 0.69–0.81
+      of the true error at Κ = 40, 0.85–0.91 at 80, the full tail 0.87–0.92;
+      docs/methods-envelope.md). Only where the node's own error is damped to below
+      :data:`CHECKPOINT_NODE_ERROR` × rtol by the fold;
     - else at the tail's start node, corrected by the estimated state error there: the
       macro-steps' predictor–corrector local error estimates (z − predictor)/(order + 1), each
       carried to the next node by the monodromy matrix raised to the step (the linearised

@@ -157,3 +157,27 @@ def test_the_checkpointed_estimate_is_the_true_error_on_the_rig(rig_point):
     true_error = abs(res.pull_off - ref.pull_off)
     assert true_error > 1e-7 * ref.pull_off  # well above the reference's own error
     assert 0.5 * true_error <= res.pull_off_error <= 2.0 * true_error
+
+
+def test_a_period_four_response_on_a_thin_layer_is_found_and_is_a_fixed_point_of_four_periods():
+    """The rig on a 3 mm layer at 80 µm, 300 Hz responds with a period-4 orbit (the period
+    boundaries' states repeat every 4 periods; the dwell's one-period Newton leaves the
+    contact's domain). The dwell's check finds m = 4, and independently Newton on the
+    four-period map Φ⁴ from the state converges to a stable fixed point (multiplier < 1),
+    while the half-space at the same point repeats every period (m = 0: no subharmonic)."""
+    import time
+
+    from vibrosweep.solvers.periodic import fixed_point
+    root = Path(__file__).resolve().parents[2] / "configs" / "reference_rig.toml"
+    for layer, expected in (("contact.layer_thickness_mm=3.0", 4), (None, 0)):
+        overrides = ["grid.amplitude_um=[80.0]", "grid.frequency_Hz=[300.0]"]
+        cfg = load_config(root, overrides + ([layer] if layer else []))
+        vibration = Vibration(cfg.amplitudes[0], cfg.frequencies[0])
+        run = _EnvelopeRun(cfg.params, cfg.protocol, vibration, cfg.solver, HistoryOptions(),
+                           time.perf_counter(), math.inf)
+        assert run.resolve_to(run.t(120)) is None
+        assert run.subharmonic(120, 10 ** 6) == expected
+        if expected:
+            phi = PeriodMap(run.ws, cfg.solver, expected)
+            fp = fixed_point(phi, run.ws.y[:3].copy(), 128 // expected, run.scale, 1e-3, 8)
+            assert fp.converged and fp.multiplier < 1.0

@@ -88,6 +88,16 @@ DWELL_TRIES = 5
 #: half the capture distance, ln(DWELL_CAPTURE / (2 distance)) / ln ρ (a slow ρ ≈ 0.99 at
 #: small amplitudes needs ~700 periods at rtol 1e-9, more than the doubling stretches give).
 DWELL_PREDICTED_TRIES = 2
+#: Where the dwell's fixed point is not found, responses that repeat every m periods for
+#: these m are looked for (_EnvelopeRun.subharmonic) and skipped in cycles of m periods ...
+SUBHARMONIC_MULTIPLES = (2, 3, 4)
+#: ... when the period-boundary states m periods apart agree within this many macro
+#: tolerances (a period-4 orbit on a 3 mm layer: 0.6-2; the one-period difference there
+#: is ~10^4).
+SUBHARMONIC_MATCH = 10.0
+#: Checks for such a response over the dwell (the next ones after DWELL_CHUNK, then doubling
+#: stretches of the dwell, which is integrated then anyway).
+SUBHARMONIC_TRIES = 4
 #: Periods resolved after the unloading kink before macro-steps start.
 N_KINK = 15
 #: Largest real Floquet multiplier beyond which the rest is resolved (the fold is at +1).
@@ -212,6 +222,14 @@ def solve_envelope(params: DimensionlessParameters, protocol: Protocol, vibratio
     run = _EnvelopeRun(params, protocol, vibration, options, history, wall0, deadline,
                        drop_gap if tail_record is not None else 0.0)
     result = run.solve()
+    if isinstance(result, _Subharmonic):
+        # the response repeats every m periods, not every one: skip cycles of m periods
+        note = (f"the response repeats every {result.multiple} periods (a subharmonic): "
+                f"cycles of {result.multiple} periods skipped")
+        run = _EnvelopeRun(params, protocol, vibration, options, history, wall0, deadline,
+                           drop_gap if tail_record is not None else 0.0, result.multiple)
+        run.notes.append(note)
+        result = run.solve()
     if tail_record is not None and result is not None and run.tail_start is not None:
         tail_record.update(run.tail_start)
     if result is None:  # the method gave up: brute force within the same deadline, and say so
@@ -242,16 +260,27 @@ def _unseen_speeds(before, speeds0, speeds1, periods, period):
                      max(before[3], step[3])])
 
 
+class _Subharmonic:
+    """What :meth:`_EnvelopeRun.solve` returns when the dwell's response repeats every
+    ``multiple`` periods: the run is to be made again with that map."""
+
+    def __init__(self, multiple: int):
+        self.multiple = multiple
+
+
 class _EnvelopeRun:
     def __init__(self, params, protocol, vibration, options, history, wall0, deadline,
-                 drop_gap=0.0):
+                 drop_gap=0.0, multiple=1):
         self.params, self.protocol, self.vibration = params, protocol, vibration
         self.options, self.history = options, history
         self.wall0 = wall0
         self.deadline = deadline
         self.ws = Workspace(params, protocol, vibration, options, history)
-        self.phi = PeriodMap(self.ws, options)
-        self.T = float(self.ws.period)  # a Python float: n T may overflow to inf, silently
+        # cycles of `multiple` vibration periods (1; m for a period-m response): self.T and
+        # the node numbers n below are in those cycles
+        self.multiple = multiple
+        self.phi = PeriodMap(self.ws, options, multiple)
+        self.T = multiple * float(self.ws.period)  # a Python float: n T may overflow, silently
         self.t_on = protocol.vibration_on
         self.t_u = protocol.unloading_start
         self.t_end = self.ws.m[K.M_TEND]
@@ -310,7 +339,7 @@ class _EnvelopeRun:
     def finish(self, status):
         ws = self.ws
         res = result_from_workspace(ws, status, time.perf_counter() - self.wall0, "envelope")
-        periods = self.resolved_time / self.T + self.phi.evaluations
+        periods = (self.resolved_time / self.T + self.phi.evaluations) * self.multiple
         hist = res.history
         if hist is not None and self.history.histories == "averaged" and self.envelope_rows:
             rows = np.array(self.envelope_rows)
@@ -325,8 +354,10 @@ class _EnvelopeRun:
                        n_steps=res.n_steps + int(self.phi.stats[K.P_STEPS]),
                        n_rejected=res.n_rejected + int(self.phi.stats[K.P_REJECTED]),
                        n_rhs=res.n_rhs + int(self.phi.stats[K.P_RHS]),
-                       periods_skipped=self.skipped_periods + self.dwell_skipped,
-                       dwell_skipped=self.dwell_skipped, macro_steps=self.macro_steps,
+                       periods_skipped=(self.skipped_periods + self.dwell_skipped)
+                       * self.multiple,
+                       dwell_skipped=self.dwell_skipped * self.multiple,
+                       macro_steps=self.macro_steps,
                        skipping_stopped=self.stopped)
 
     def over_budget(self):
@@ -358,6 +389,21 @@ class _EnvelopeRun:
                 break
             z, captured, reason, needed = self.dwell_fixed_point(n, n_u - 1)
             n_test = n
+            if z is None and not captured and self.multiple == 1:
+                # no one-period orbit near the state: a response repeating every m periods?
+                # Looked for over the dwell's next stretches, which are integrated anyway
+                gap = DWELL_CHUNK
+                for _ in range(SUBHARMONIC_TRIES):
+                    multiple = self.subharmonic(self.n_resolved(), n_u - 1)
+                    if multiple:
+                        return _Subharmonic(multiple)
+                    n_next = min(self.n_resolved() + gap, n_u - 1)
+                    if n_next + 2 * max(SUBHARMONIC_MULTIPLES) > n_u - 1:
+                        break
+                    status = self.resolve_to(self.t(n_next))
+                    if status is not None:
+                        return self.finish(status)
+                    gap *= 2
             if z is not None:
                 self.dwell_skipped = float(n_u - 1 - n)
                 self.ws.jump(self.t(n_u - 1), z)
@@ -425,6 +471,34 @@ class _EnvelopeRun:
             return None, False, (f"the transient decays as {rho:.4f}^n, too slowly to be "
                                  "below the tolerance by the end of the dwell"), None
         return z, True, None, None
+
+    def n_resolved(self):
+        """The period boundary the full resolution has reached (the workspace's time)."""
+        return round((self.ws.work[K.W_T] - self.t_on) / self.T)
+
+    def subharmonic(self, n, n_last):
+        """After the dwell's fixed point was not found from period n: the m in
+        :data:`SUBHARMONIC_MULTIPLES` with which the state at the period boundaries repeats
+        (2 m periods resolved one by one from n, each of the last m states within
+        :data:`SUBHARMONIC_MATCH` macro tolerances of the one m periods before it, the
+        one-period difference not), or 0. The resolved periods are kept (the run restarts
+        from its onset, so they are the restart's to redo)."""
+        longest = max(SUBHARMONIC_MULTIPLES)
+        if n + 2 * longest > n_last:
+            return 0
+        states = []
+        for k in range(1, 2 * longest + 1):
+            if self.resolve_to(self.t(n + k)) is not None:
+                return 0
+            states.append(self.ws.y[:3].copy())
+        last = states[-1]
+        if self.scale(last - states[-2], last) <= SUBHARMONIC_MATCH:
+            return 0  # a one-period response after all
+        for m in SUBHARMONIC_MULTIPLES:
+            if all(self.scale(states[-1 - j] - states[-1 - j - m], states[-1 - j])
+                   <= SUBHARMONIC_MATCH for j in range(m)):
+                return m
+        return 0
 
     def corrector(self, past, n_new, z):
         """Newton for Z with Φ(Z) = P(n_new + 1), P through the ``past`` nodes and (n_new, Z)

@@ -42,16 +42,19 @@ class PeriodMap:
     options : SolverOptions
         inner tolerances: rtol = min(options.rtol, :data:`PERIOD_MAP_MAX_RTOL`),
         atol = min(options.atol, 1e-3 · PERIOD_MAP_MAX_RTOL); ``opts`` may be changed after.
+    multiple : int
+        m: the map covers m vibration periods, Φ^m (a subharmonic response, whose states
+        repeat every m periods, is a fixed point of it); "period" below is then m T̃.
 
     ``evaluations`` counts the calls, ``stats`` the inner steps (``kernel.P_*``).
     """
 
-    def __init__(self, ws: Workspace, options: SolverOptions):
+    def __init__(self, ws: Workspace, options: SolverOptions, multiple: int = 1):
         self.m = ws.m
         self.opts = ws.opts.copy()
         self.opts[K.O_RTOL] = min(options.rtol, PERIOD_MAP_MAX_RTOL)
         self.opts[K.O_ATOL] = min(options.atol, PERIOD_MAP_MAX_RTOL * 1e-3)
-        self.period = ws.period
+        self.period = multiple * ws.period
         self.t_on = ws.m[K.M_TON]
         self.stats = np.zeros(K.P_SIZE)
         self.stats[K.P_H] = self.period / 50.0

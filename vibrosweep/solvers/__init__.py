@@ -103,6 +103,22 @@ MAX_ESCALATIONS = 2
 ESCALATION_MIN_RTOL = 1e-12
 
 
+#: The smallest error estimate reported, relative to rtol |P| of the reported solve: two
+#: solves (or a tail and its redo) that agree better than a tenth of the tolerance have not
+#: resolved the error, which the difference of their pull-offs can then miss by far (random
+#: scene 2 of scripts/bench_estimate.py: rtol 1e-6 and 1e-7 agree to 1.5e-8 while both are
+#: 7.3e-7 off, the maximum's sampling by the step sequence). With the floor the estimate is
+#: within a factor 10 of every true error up to rtol |P|, and over-estimates only errors below
+#: 0.01 rtol |P|.
+ESTIMATE_FLOOR = 0.1
+
+
+def _estimate(difference: float, rtol: float, pull_off: float) -> float:
+    """The reported ``pull_off_error``: the difference of two solves, not below
+    :data:`ESTIMATE_FLOOR` rtol |P|."""
+    return max(difference, ESTIMATE_FLOOR * rtol * abs(pull_off))
+
+
 def _agree(a: PointResult, b: PointResult, rtol: float) -> bool:
     """Two detached solves agree when their pull-offs differ by at most
     max(100 rtol, :data:`ILL_CONDITIONED_FLOOR`) relative, rtol the looser of their
@@ -117,7 +133,8 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
 
     With ``options.error_estimate`` a detached run is solved again at a tenth of the
     tolerances (no histories): ``pull_off_error`` = |P(rtol) − P(rtol/10)| estimates the error
-    of the reported P(rtol). When the two differ by more than max(100 rtol, 1e-4) relative,
+    of the reported P(rtol), not below :data:`ESTIMATE_FLOOR` rtol |P| (every estimate below
+    is floored so). When the two differ by more than max(100 rtol, 1e-4) relative,
     the point is refined before it is judged: solved again at rtol/100, then rtol/1000
     (:data:`MAX_ESCALATIONS`). It is cleared when two refinements in a row agree to that bound
     (three successive solves, each pair at the looser one's rtol): the most accurate solve is
@@ -171,7 +188,8 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
         estimate = abs(p_tail - result.pull_off)
         bound = max(100 * options.rtol, ILL_CONDITIONED_FLOOR) * abs(result.pull_off)
         if s_tail in PULL_OFF_STATUSES and estimate <= bound:
-            return replace(result, pull_off_error=estimate,
+            return replace(result, pull_off_error=_estimate(estimate, options.rtol,
+                                                            result.pull_off),
                            wall_time=time.perf_counter() - start)
         # beyond the bound (or a tail that did not detach): full solves decide, as below
         cheap_note = (f"; the tail estimate ({estimate:.3g}) was beyond the bound or the tail "
@@ -199,7 +217,8 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
         return replace(result, ill_conditioned=True, wall_time=wall,
                        message=result.message + f"; at rtol/10: {second.message}")
     if _agree(result, second, options.rtol):
-        return replace(result, pull_off_error=abs(result.pull_off - second.pull_off),
+        return replace(result, pull_off_error=_estimate(abs(result.pull_off - second.pull_off),
+                                                        options.rtol, result.pull_off),
                        wall_time=wall)
     # refine before judging: a point is cleared when two refinements in a row agree (three
     # successive solves within the bound), flagged when two differences in a row are beyond
@@ -243,7 +262,8 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
     if agreements == 2:
         message = (last.message + cheap_note + f"; refined: {ladder}; reported from the solve "
                    f"at rtol {o_last.rtol:.0e}")
-        return replace(last, pull_off_error=abs(last.pull_off - prev.pull_off),
+        return replace(last, pull_off_error=_estimate(abs(last.pull_off - prev.pull_off),
+                                                      o_last.rtol, last.pull_off),
                        ill_conditioned=False, wall_time=wall, n_escalations=escalations,
                        history=result.history, message=message)
     pulls = [r.pull_off for _, r in solves]

@@ -90,7 +90,10 @@ WORK_SIZE = 31
 # ---- integer workspace layout ---------------------------------------------------------------
 (I_STEPS, I_REJECTED, I_RHS, I_STIFF, I_JAC, I_RING_N, I_RING_LO, I_HIST_N, I_RAW_N,
  I_RAW_STRIDE, I_RAW_COUNT, I_MODE, I_NREJ_ROW, I_FSAL_OK, I_NM, I_BLOCKS, I_FALLBACKS) = range(17)
-IWORK_SIZE = 17
+#: the truncated law's mode (docs/models.md): 0 free (the law's v(G)), 1 capped (G held at G_C,
+#: :func:`capped_rate_gradient`); fixed within a step, switched at located step ends
+I_CAPPED = 17
+IWORK_SIZE = 18
 # ring columns: t̃, ∫F̃_k, F̃_k, ∫ã, ã, ã', ∫ã'² dt̃, and the running crack-speed diagnostics
 # up to the node: max −ã', max ã', unloading time beyond the calibrated speed, unloading time
 R_T, R_IF, R_F, R_IA, R_A, R_DA, R_Q, R_VOPEN, R_VCLOSE, R_TBEYOND, R_TOBS = range(11)
@@ -122,6 +125,16 @@ MAX_REJECTS = 40
 H_MIN_EXPLICIT = 1e-9
 #: Rosenbrock steps below this fraction of τ = min(T̃, 1) mean failure.
 H_MIN_IMPLICIT = 1e-14
+#: The truncated law's switches between its free and capped modes are located at step ends to
+#: η = CAP_EVENT_TOL × rtol, relative (G within G_C (1 ± η) entering the cap, −ã' within
+#: [ṽ_C (1 − η), ṽ_C) leaving it); a step that crosses farther is retried shorter (secant).
+CAP_EVENT_TOL = 0.01
+#: A retried step is not shortened below this fraction, nor kept above 1 − it.
+CAP_SECANT_MIN = 0.01
+#: Rate κ τ of the capped mode's drift correction dG/dt̃ = −κ (G − G_C) (Baumgarte), in units
+#: of 1/τ, τ = min(T̃, 1): the drift (the steps' local error, and the location's η) decays
+#: e-fold within a period, and κ h ≤ 1 stays far inside the explicit steps' stability region.
+CAP_RELAXATION = 1.0
 #: Simulated time, in units of τ = min(T̃, 1), that the fallback runs before handing back.
 ROSENBROCK_SPAN = 0.25
 
@@ -156,6 +169,72 @@ def contact(a, delta, m):
 interface_rate = njit(cache=True)(physics.interface_rate)
 interface_slope = njit(cache=True)(physics.interface_slope)
 
+_LAYER_A, _LAYER_B = layer.DISPLACEMENT_FLOOR, layer.DISPLACEMENT_DROP
+_LAYER_C, _LAYER_B3 = layer.DISPLACEMENT_DECAY, layer.COMPLIANCE_CUBIC
+
+
+@njit(cache=True)
+def contact_curvature(a, delta, m):
+    """(∂²G/∂ã², ∂²G/∂ã∂δ̃, ∂²G/∂δ̃²) at (ã, δ̃) [-], for the capped mode's Jacobian.
+
+    Half-space (s = ã² − δ̃, G = 3s²/(8ã))::
+
+        G_ãã = (3/8)(8ã − 4s/ã + 2s²/ã³)   G_ãδ̃ = −(3/4)(2 − s/ã²)   G_δ̃δ̃ = 3/(4ã)
+
+    Layer (G = 3 q s²/(8ã), s = δ̃_H(ã) − δ̃, :mod:`vibrosweep.layer`; ' = d/dã)::
+
+        G_ãã = (3/8)[(q'' s² + 4 q' s δ̃_H' + 2 q δ̃_H'² + 2 q s δ̃_H'')/ã
+                     − (2 q' s² + 4 q s δ̃_H')/ã² + 2 q s²/ã³]
+        G_ãδ̃ = −(3/4)[(q' s + q δ̃_H')/ã − q s/ã²]      G_δ̃δ̃ = 3q/(4ã)
+
+    with q'' = 24 β3 λ² x, δ̃_H'' = 2A + B e^{−y}(2 − 4y + y²), x = λã, y = c x."""
+    if m[M_LAYER] == 0.0:
+        s = a * a - delta
+        return (0.375 * (8.0 * a - 4.0 * s / a + 2.0 * s * s / (a * a * a)),
+                -0.75 * (2.0 - s / (a * a)), 0.75 / a)
+    lam = m[M_LAYER]
+    r = layer_contact(a, delta, lam)
+    s, ddh, q, dq = r[0], r[8], r[10], r[11]
+    x = lam * a
+    y = _LAYER_C * x
+    d2h = 2.0 * _LAYER_A + _LAYER_B * math.exp(-y) * (2.0 - 4.0 * y + y * y)
+    d2q = 24.0 * _LAYER_B3 * lam * lam * x
+    g_aa = 0.375 * ((d2q * s * s + 4.0 * dq * s * ddh + 2.0 * q * ddh * ddh + 2.0 * q * s * d2h) / a
+                    - (2.0 * dq * s * s + 4.0 * q * s * ddh) / (a * a)
+                    + 2.0 * q * s * s / (a * a * a))
+    g_ad = -0.75 * ((dq * s + q * ddh) / a - q * s / (a * a))
+    return g_aa, g_ad, 0.75 * q / a
+
+
+@njit(cache=True)
+def capped_rate_gradient(t, y, m):
+    """The capped mode's crack rate and its gradient: (ã', ∂ã'/∂x̃, ∂ã'/∂x̃', ∂ã'/∂ã, ∂ã'/∂t̃).
+
+    On the truncated law's cap the crack runs as fast as holding G = G_C (m[M_MAX_TOUGH])
+    needs: dG/dt̃ = G_ã ã' + G_δ̃ δ̃' = −κ (G − G_C), the index-reduced constraint with the
+    drift correction κ = CAP_RELAXATION/τ, so
+
+        ã' = −φ/G_ã,   φ = G_δ̃ δ̃' + κ (G − G_C),   δ̃' = x̃' + x̃_b'(t̃)
+
+    (the crack speed −ã' is G_δ̃ δ̃'/G_ã on the cap; G_ã > 0 before the fold). With
+    ∂(−φ/G_ã) = (−∂φ − ã' ∂G_ã)/G_ã and x̃_b'' = −f̃² x̃_b."""
+    x = y[0]
+    v = y[1]
+    a = y[2]
+    xb, dxb, xk, dxk = drive(t, m)
+    delta = x + xb
+    _s, g, _fc, _fc_da, _fc_dd, g_da, g_dd = contact(a, delta, m)
+    g_aa, g_ad, g_d2 = contact_curvature(a, delta, m)
+    ddxb = -m[M_FREQ] * m[M_FREQ] * xb
+    dd = v + dxb
+    kappa = CAP_RELAXATION / threshold_time_scale(m[M_PERIOD])
+    da = -(g_dd * dd + kappa * (g - m[M_MAX_TOUGH])) / g_da
+    ph_x = g_d2 * dd + kappa * g_dd
+    ph_a = g_ad * dd + kappa * g_da
+    ph_t = g_d2 * dxb * dd + g_dd * ddxb + kappa * g_dd * dxb
+    return (da, (-ph_x - da * g_ad) / g_da, -g_dd / g_da, (-ph_a - da * g_aa) / g_da,
+            (-ph_t - da * g_ad * dxb) / g_da)
+
 
 @njit(cache=True)
 def threshold_time_scale(period):
@@ -186,11 +265,13 @@ def drive(t, m):
 
 
 @njit(cache=True)
-def rhs(t, y, m, out):
+def rhs(t, y, m, out, capped=0):
     """Full model right-hand side (docs/model.md §3) for y = (x̃, x̃', ã, ∫F̃_k, ∫ã) into ``out``.
 
     Returns False, leaving ``out`` undefined, when the state is outside the physical domain
     (ã ≤ 0 or ã² − δ̃ ≤ 0) or a rate is not finite: the caller must reject the step.
+    ``capped`` 1: the truncated law's capped mode (ã' from :func:`capped_rate_gradient`,
+    False also at and beyond the fold, ∂G/∂ã ≤ 0); 0 the law's free ã'(G).
     """
     x = y[0]
     v = y[1]
@@ -203,7 +284,14 @@ def rhs(t, y, m, out):
     if not s > 0.0:
         return False
     acc = (fc - 4.0 / 3.0) / m[M_K] - 2.0 * m[M_ZETA] * v - (x - xk)
-    da = interface_rate(g, m[M_V0], m[M_INV_ALPHA], m[M_LAW], m[M_CRIT_SPEED], m[M_MAX_TOUGH])
+    if capped == 0:
+        da = interface_rate(g, m[M_V0], m[M_INV_ALPHA], m[M_LAW], m[M_CRIT_SPEED],
+                            m[M_MAX_TOUGH])
+    else:
+        if not g_da > 0.0:
+            return False
+        kappa = CAP_RELAXATION / threshold_time_scale(m[M_PERIOD])
+        da = -(g_dd * (v + dxb) + kappa * (g - m[M_MAX_TOUGH])) / g_da
     if not (math.isfinite(acc) and math.isfinite(da)):
         return False
     out[0] = v
@@ -211,7 +299,20 @@ def rhs(t, y, m, out):
     out[2] = da
     out[3] = m[M_K] * (x - xk) + 4.0 / 3.0
     out[4] = a
-    if y.shape[0] == VARIATIONAL_SIZE:
+    if y.shape[0] == VARIATIONAL_SIZE and capped != 0:
+        # the capped mode's ã row depends on x̃' too
+        _da, j20, j21, j22, _dt = capped_rate_gradient(t, y, m)
+        j10 = fc_dd / m[M_K] - 1.0
+        j11 = -2.0 * m[M_ZETA]
+        j12 = fc_da / m[M_K]
+        for c in range(3):
+            s0 = y[5 + c]
+            s1 = y[8 + c]
+            s2 = y[11 + c]
+            out[5 + c] = s1
+            out[8 + c] = j10 * s0 + j11 * s1 + j12 * s2
+            out[11 + c] = j20 * s0 + j21 * s1 + j22 * s2
+    elif y.shape[0] == VARIATIONAL_SIZE:
         # variational equations S' = J S for the 3×3 sensitivity S = ∂y(t)/∂y(t0), row-major;
         # J as in :func:`jacobian`, whose zero entries are skipped here
         dda_dg = interface_slope(g, m[M_V0], m[M_INV_ALPHA], m[M_LAW], m[M_CRIT_SPEED],
@@ -235,8 +336,9 @@ def rhs(t, y, m, out):
 
 
 @njit(cache=True)
-def jacobian(t, y, m, jac, dfdt):
-    """Analytic Jacobian ∂f/∂(x̃, x̃', ã) (3×3) and ∂f/∂t̃ (3) of the physical states."""
+def jacobian(t, y, m, jac, dfdt, capped=0):
+    """Analytic Jacobian ∂f/∂(x̃, x̃', ã) (3×3) and ∂f/∂t̃ (3) of the physical states (of the
+    truncated law's capped mode with ``capped`` 1: :func:`capped_rate_gradient`)."""
     x = y[0]
     a = y[2]
     xb, dxb, xk, dxk = drive(t, m)
@@ -257,6 +359,8 @@ def jacobian(t, y, m, jac, dfdt):
     dfdt[0] = 0.0
     dfdt[1] = fc_dd * dxb / k + dxk
     dfdt[2] = dda_dg * dg_dd * dxb
+    if capped != 0:
+        _da, jac[2, 0], jac[2, 1], jac[2, 2], dfdt[2] = capped_rate_gradient(t, y, m)
 
 
 @njit(cache=True)
@@ -340,8 +444,9 @@ def step_factor(en, order_exp, accepted, after_reject):
 
 
 @njit(cache=True)
-def dopri5_step(t, y, h, k, m, ynew, err, ytmp):
-    """One Dormand–Prince 5(4) step from (t, y) with FSAL stage k[0] = f(t, y) already set.
+def dopri5_step(t, y, h, k, m, ynew, err, ytmp, capped=0):
+    """One Dormand–Prince 5(4) step from (t, y) with FSAL stage k[0] = f(t, y) already set
+    (every stage in the truncated law's mode ``capped``, see :func:`rhs`).
 
     Writes y(t+h) to ``ynew``, the embedded error to ``err`` and f(t+h, ynew) to k[6].
     Returns the number of stages evaluated, negated when a stage left the domain."""
@@ -358,29 +463,29 @@ def dopri5_step(t, y, h, k, m, ynew, err, ytmp):
     n = y.shape[0]
     for i in range(n):
         ytmp[i] = y[i] + h * a21 * k[0, i]
-    if not rhs(t + c2 * h, ytmp, m, k[1]):
+    if not rhs(t + c2 * h, ytmp, m, k[1], capped):
         return -1
     for i in range(n):
         ytmp[i] = y[i] + h * (a31 * k[0, i] + a32 * k[1, i])
-    if not rhs(t + c3 * h, ytmp, m, k[2]):
+    if not rhs(t + c3 * h, ytmp, m, k[2], capped):
         return -2
     for i in range(n):
         ytmp[i] = y[i] + h * (a41 * k[0, i] + a42 * k[1, i] + a43 * k[2, i])
-    if not rhs(t + c4 * h, ytmp, m, k[3]):
+    if not rhs(t + c4 * h, ytmp, m, k[3], capped):
         return -3
     for i in range(n):
         ytmp[i] = y[i] + h * (a51 * k[0, i] + a52 * k[1, i] + a53 * k[2, i] + a54 * k[3, i])
-    if not rhs(t + c5 * h, ytmp, m, k[4]):
+    if not rhs(t + c5 * h, ytmp, m, k[4], capped):
         return -4
     for i in range(n):
         ytmp[i] = y[i] + h * (a61 * k[0, i] + a62 * k[1, i] + a63 * k[2, i] + a64 * k[3, i]
                               + a65 * k[4, i])
-    if not rhs(t + h, ytmp, m, k[5]):
+    if not rhs(t + h, ytmp, m, k[5], capped):
         return -5
     for i in range(n):
         ynew[i] = y[i] + h * (b1 * k[0, i] + b3 * k[2, i] + b4 * k[3, i] + b5 * k[4, i]
                               + b6 * k[5, i])
-    if not rhs(t + h, ynew, m, k[6]):
+    if not rhs(t + h, ynew, m, k[6], capped):
         return -6
     for i in range(n):
         err[i] = h * (e1 * k[0, i] + e3 * k[2, i] + e4 * k[3, i] + e5 * k[4, i] + e6 * k[5, i]
@@ -389,16 +494,17 @@ def dopri5_step(t, y, h, k, m, ynew, err, ytmp):
 
 
 @njit(cache=True)
-def rosenbrock_step(t, y, h, k, m, ynew, err, ytmp, jac, dfdt, wmat):
+def rosenbrock_step(t, y, h, k, m, ynew, err, ytmp, jac, dfdt, wmat, capped=0):
     """One Rosenbrock step (Shampine & Reichelt 1997, "ode23s") with f(t, y) in k[0].
 
     W = I − h d J; k1 = W⁻¹(F0 + h d T); F1 = f(t + h/2, y + h/2 k1); k2 = W⁻¹(F1 − k1) + k1;
     y1 = y + h k2; F2 = f(t + h, y1); k3 = W⁻¹(F2 − e32 (k2 − F1) − 2 (k1 − F0) + h d T);
     err = h/6 (k1 − 2 k2 + k3). Quadrature states (no feedback) take the same stage formulas
     with their exact rows of W. f(t + h, y1) is left in k[6]. Returns the number of function
-    evaluations, negated when a stage left the domain or W was singular."""
+    evaluations, negated when a stage left the domain or W was singular. ``capped``: the
+    truncated law's mode, as for :func:`dopri5_step`."""
     d = ROS_D
-    jacobian(t, y, m, jac, dfdt)
+    jacobian(t, y, m, jac, dfdt, capped)
     kq = m[M_K]
     xb, dxb, xk, dxk = drive(t, m)
     # rows 3, 4 of J (quadratures): dF_k/dx = k, dF_k/dt = -k xk'; d(a)/da = 1
@@ -423,7 +529,7 @@ def rosenbrock_step(t, y, h, k, m, ynew, err, ytmp, jac, dfdt, wmat):
     # --- F1
     for i in range(5):
         ytmp[i] = y[i] + 0.5 * h * k1[i]
-    if not rhs(t + 0.5 * h, ytmp, m, k[1]):
+    if not rhs(t + 0.5 * h, ytmp, m, k[1], capped):
         return -1
     # --- k2 = W^-1 (F1 - k1) + k1
     for r in range(3):
@@ -439,7 +545,7 @@ def rosenbrock_step(t, y, h, k, m, ynew, err, ytmp, jac, dfdt, wmat):
     k2[4] = (k[1, 4] - k1[4]) + hd * sol[2] + k1[4]
     for i in range(5):
         ynew[i] = y[i] + h * k2[i]
-    if not rhs(t + h, ynew, m, k[6]):
+    if not rhs(t + h, ynew, m, k[6], capped):
         return -2
     # --- k3
     for r in range(3):
@@ -651,11 +757,91 @@ def _record_moving_average(t1, y1, f1, a1, da1, m, opts, work, iwork, ring):
 
 @njit(cache=True)
 def _beyond_fold(t, y, m):
-    """True beyond the fold of the JKR curve at fixed δ̃: s = ã² − δ̃ ≥ 4ã², where
-    ∂G/∂ã = (3s/8)(4 − s/ã²) ≤ 0 (shrinking the contact no longer lowers G)."""
+    """True beyond the fold of the JKR curve at fixed δ̃, where ∂G/∂ã ≤ 0 (shrinking the
+    contact no longer lowers G): on the half-space s = ã² − δ̃ ≥ 4ã², as
+    ∂G/∂ã = (3s/8)(4 − s/ã²); on a layer the sign of its ∂G/∂ã (:func:`contact`)."""
     a = y[2]
-    s = a * a - (y[0] + drive(t, m)[0])
-    return s >= 4.0 * a * a
+    if m[M_LAYER] == 0.0:
+        s = a * a - (y[0] + drive(t, m)[0])
+        return s >= 4.0 * a * a
+    return contact(a, y[0] + drive(t, m)[0], m)[5] <= 0.0
+
+
+CAP_STAY, CAP_SWITCH, CAP_RETRY, CAP_FOLD = range(4)
+
+
+@njit(cache=True)
+def _cap_mode_at(t, y, m, eta):
+    """The truncated law's mode a run (re)starting at (t̃, y) is in: 1 (capped) where G is at
+    the cap, G ≥ G_C (1 − η), before the fold (∂G/∂ã > 0) and the motion needs a speed of at
+    least ṽ_C there to hold it (:func:`capped_rate_gradient`), else 0 (free)."""
+    if m[M_LAW] != 1.0 or not y[2] > 0.0:
+        return 0
+    xb, dxb, xk, dxk = drive(t, m)
+    s, g, _fc, _fa, _fd, g_da, g_dd = contact(y[2], y[0] + xb, m)
+    if not (s > 0.0 and g >= m[M_MAX_TOUGH] * (1.0 - eta) and g_da > 0.0):
+        return 0
+    return 1 if -capped_rate_gradient(t, y, m)[0] >= m[M_CRIT_SPEED] else 0
+
+
+@njit(cache=True)
+def _cap_event(t0, y0, da0, t1, y1, da1, capped, m, eta):
+    """The truncated law's switch at the end of an accepted step (t̃0, y0, ã'0) → (t̃1, y1, ã'1)
+    in mode ``capped``: (CAP_STAY, 1), (CAP_SWITCH, 1) to the other mode, (CAP_FOLD, 1) at
+    the cap beyond the fold (the abrupt detachment), or (CAP_RETRY, θ): the step crossed the
+    switch by more than η (relative), retry it with h θ, θ the secant estimate of the crossing.
+
+    Free → capped where the step ends at G within G_C (1 ± η) (or above, when it started
+    there) while opening and the motion needs at least ṽ_C to hold G there (else G falls
+    back: stays free); capped → free where
+    the speed −ã' that holds G falls to [ṽ_C (1 − η), ṽ_C), where it meets the law's ṽ_C at
+    G_C (ã' is continuous there; entering the cap it jumps from −ṽ_C to the holding speed)."""
+    gc = m[M_MAX_TOUGH]
+    vc = m[M_CRIT_SPEED]
+    if capped == 0:
+        if not da1 < 0.0:
+            return CAP_STAY, 1.0
+        g1 = contact(y1[2], y1[0] + drive(t1, m)[0], m)[1]
+        if g1 < gc * (1.0 - eta):
+            return CAP_STAY, 1.0
+        if g1 > gc * (1.0 + eta):
+            g0 = contact(y0[2], y0[0] + drive(t0, m)[0], m)[1]
+            if g0 < gc * (1.0 - eta):  # crossed from below: locate the crossing
+                theta = (gc - g0) / (g1 - g0)
+                return CAP_RETRY, min(max(theta, CAP_SECANT_MIN), 1.0 - CAP_SECANT_MIN)
+        if _beyond_fold(t1, y1, m):
+            return CAP_FOLD, 1.0
+        if -capped_rate_gradient(t1, y1, m)[0] >= vc:
+            return CAP_SWITCH, 1.0
+        return CAP_STAY, 1.0
+    v1 = -da1
+    if v1 >= vc:
+        return CAP_STAY, 1.0
+    if v1 >= vc * (1.0 - eta):
+        return CAP_SWITCH, 1.0
+    v0 = -da0
+    if not v0 >= vc:  # the step started below ṽ_C (just after entering): leave the cap
+        return CAP_SWITCH, 1.0
+    target = vc * (1.0 - 0.5 * eta)
+    theta = (v0 - target) / (v0 - v1)
+    return CAP_RETRY, min(max(theta, CAP_SECANT_MIN), 1.0 - CAP_SECANT_MIN)
+
+
+@njit(cache=True)
+def _fold_time(t, y, m):
+    """Time [-] the capped mode at (t̃, y) has left to the fold, estimated as G_ã/(−2 dG_ã/dt̃)
+    (along the cap G_ã vanishes like the square root of the time left); 0 at or beyond the
+    fold, inf while G_ã grows."""
+    xb, dxb, xk, dxk = drive(t, m)
+    delta = y[0] + xb
+    g_da = contact(y[2], delta, m)[5]
+    if not g_da > 0.0:
+        return 0.0
+    g_aa, g_ad, _g_d2 = contact_curvature(y[2], delta, m)
+    rate = g_aa * capped_rate_gradient(t, y, m)[0] + g_ad * (y[1] + dxb)
+    if not rate < 0.0:
+        return math.inf
+    return g_da / (-2.0 * rate)
 
 
 @njit(cache=True)
@@ -777,13 +963,19 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
     scale_t = threshold_time_scale(m[M_PERIOD])
     t = work[W_T]
     h = work[W_H]
+    # the truncated law's exact cap: its mode switches at located step ends (_cap_event)
+    law_cap = m[M_LAW] == 1.0
+    eta = CAP_EVENT_TOL * rtol
     if iwork[I_FSAL_OK] == 0:
-        if not rhs(t, y, m, k[0]):
+        if law_cap:
+            iwork[I_CAPPED] = _cap_mode_at(t, y, m, eta)
+        if not rhs(t, y, m, k[0], iwork[I_CAPPED]):
             return R_FAILURE
         iwork[I_RHS] += 1
         iwork[I_FSAL_OK] = 1
     steps = 0
     while steps < max_steps:
+        capped = iwork[I_CAPPED]
         # the next kink: unloading start, then the end of simulated time
         t_next = m[M_TU] if t < m[M_TU] else m[M_TEND]
         if work[W_TSTOP] < t_next:
@@ -797,7 +989,8 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
             # late in a long run): no step advances, which is the step size's collapse
             work[W_T] = t
             work[W_H] = h
-            if m[M_LAW] != 0.0 and k[0, 2] < 0.0 and _beyond_fold(t, y, m):
+            if m[M_LAW] != 0.0 and k[0, 2] < 0.0 and (
+                    _beyond_fold(t, y, m) or (capped == 1 and _fold_time(t, y, m) < h)):
                 work[W_TDET] = t
                 return R_DETACHED
             return R_FAILURE
@@ -811,15 +1004,33 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
             return R_NEED_HIST
         mode = 1 if opts[O_IMPLICIT_ONLY] != 0.0 else iwork[I_MODE]
         if mode == 0:
-            nst = dopri5_step(t, y, h, k, m, ynew, err, ytmp)
+            nst = dopri5_step(t, y, h, k, m, ynew, err, ytmp, capped)
             iwork[I_RHS] += nst if nst > 0 else -nst
             order_exp = 0.2
         else:
-            nst = rosenbrock_step(t, y, h, k, m, ynew, err, ytmp, jac, dfdt, wmat)
+            nst = rosenbrock_step(t, y, h, k, m, ynew, err, ytmp, jac, dfdt, wmat, capped)
             iwork[I_RHS] += 2 if nst > 0 else -nst
             iwork[I_JAC] += 1
             order_exp = 1.0 / 3.0
         en, ok = step_error(nst, err, y, ynew, rtol, atol)
+        switch = CAP_STAY
+        if ok and law_cap:
+            switch, theta = _cap_event(t, y, k[0, 2], t_next if last else t + h, ynew, k[6, 2],
+                                       capped, m, eta)
+            if switch == CAP_RETRY:
+                # the step crossed the switch: retried shorter (not an error rejection, so it
+                # does not count towards the fallback)
+                iwork[I_REJECTED] += 1
+                h *= theta
+                continue
+        if not ok and capped == 1 and _fold_time(t, y, m) < VANISH_TIME * scale_t:
+            # on the cap the contact vanishes at once at the fold (G_ã → 0): within a
+            # millionth of τ of it, the step collapse is the abrupt detachment
+            iwork[I_REJECTED] += 1
+            work[W_T] = t
+            work[W_H] = h
+            work[W_TDET] = t
+            return R_DETACHED
         if not ok:
             iwork[I_REJECTED] += 1
             iwork[I_NREJ_ROW] += 1
@@ -861,6 +1072,20 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
         t = t1
         steps += 1
         iwork[I_STEPS] += 1
+        if switch == CAP_SWITCH:
+            # the other mode's vector field at the step end (entering the cap, ã' jumps)
+            iwork[I_CAPPED] = 1 - capped
+            iwork[I_RHS] += 1
+            if not rhs(t, y, m, k[0], iwork[I_CAPPED]):
+                switch = CAP_FOLD
+        if switch == CAP_FOLD or (iwork[I_CAPPED] == 1
+                                  and _fold_time(t, y, m) < VANISH_TIME * scale_t):
+            # the cap reached beyond the fold, or the fold within a millionth of τ: the
+            # contact vanishes at once (the abrupt detachment)
+            work[W_T] = t
+            work[W_H] = h
+            work[W_TDET] = t
+            return R_DETACHED
         after_reject = iwork[I_NREJ_ROW] > 0
         iwork[I_NREJ_ROW] = 0
         if mode == 1:
@@ -933,6 +1158,15 @@ def _period_speeds(stats, h, da0, da1, hi):
 
 
 @njit(cache=True)
+def _at_cap(t, y, m, eta):
+    """True where the truncated law's cap is reached, G ≥ G_C (1 − η) (law 1 only): the
+    period map (:func:`one_period`) has no capped mode and hands such a period over."""
+    if m[M_LAW] != 1.0:
+        return False
+    return contact(y[2], y[0] + drive(t, m)[0], m)[1] >= m[M_MAX_TOUGH] * (1.0 - eta)
+
+
+@njit(cache=True)
 def one_period(y, t0, t1, m, opts, stats, steps, replay):
     """Integrate y = (x̃, x̃', ã, ∫F̃_k, ∫ã, S) from t0 to t1 with Dormand–Prince 5(4).
 
@@ -952,8 +1186,9 @@ def one_period(y, t0, t1, m, opts, stats, steps, replay):
     step size to start with (updated for the next call).
 
     Returns OP_OK, OP_DETACHED (ã fell below A_DETACH or is vanishing), or OP_COLLAPSE (the
-    explicit step size collapsed: the caller hands over to the brute-force kernel, which has
-    the implicit fallback).
+    explicit step size collapsed, or a step end reached the truncated law's cap,
+    :func:`_at_cap`: the caller hands over to the brute-force kernel, which has the implicit
+    fallback and the capped mode).
     """
     n = y.shape[0]
     k = np.empty((7, n))
@@ -966,6 +1201,9 @@ def one_period(y, t0, t1, m, opts, stats, steps, replay):
     scale_t = threshold_time_scale(period)
     t = t0
     h = min(stats[P_H], period)
+    cap_eta = CAP_EVENT_TOL * rtol
+    if _at_cap(t, y, m, cap_eta):
+        return OP_COLLAPSE
     if not rhs(t, y, m, k[0]):
         return OP_LEFT_DOMAIN
     stats[P_RHS] += 1
@@ -988,6 +1226,8 @@ def one_period(y, t0, t1, m, opts, stats, steps, replay):
                 y[i] = ynew[i]
                 k[0, i] = k[6, i]
             stats[P_STEPS] += 1
+            if _at_cap(t, y, m, cap_eta):
+                return OP_COLLAPSE
         if y[2] <= A_DETACH:
             return OP_DETACHED
         return OP_OK
@@ -1025,6 +1265,8 @@ def one_period(y, t0, t1, m, opts, stats, steps, replay):
             y[i] = ynew[i]
             k[0, i] = k[6, i]
         stats[P_STEPS] += 1
+        if _at_cap(t, y, m, cap_eta):
+            return OP_COLLAPSE
         if nrec < steps.shape[0]:
             steps[nrec] = h
         nrec += 1

@@ -166,11 +166,11 @@ def gent_schultz_slope(work_ratio: float, v0: float, inv_alpha: float) -> float:
 
 #: Interface law codes, as the kernel's model array stores them (``kernel.M_LAW``).
 LAW_CODES = {"gent_schultz": 0, "truncated": 1, "bounded": 2}
-#: Width ε of the truncated law's regularisation: above G_C the opening speed rises from ṽ_C
-#: to a pole at G_pole = G_C (1 + ε) (:func:`interface_rate`). Measured (docs/models.md): on
-#: the rig at 300 Hz, 80 µm, v_C = 30 mm/s, ε 1e-3 → 1e-4 → 1e-5 moves the pull-off by 2.1e-3
-#: and 1.6e-4 relative, so 1e-4; tests/unit/test_interface_laws.py checks a small scene.
-TRUNCATION_WIDTH = 1e-4
+#: Kernel code (not a config law) of the truncated law's former regularisation, kept to compare
+#: the exact cap with (docs/models.md; ``scripts/interface_laws.py --regularised``, the tests):
+#: above G_C the opening speed rises from ṽ_C to a pole at G_pole = G_C (1 + ε), ``kernel.M_MAX_TOUGH``
+#: holding G_pole (:func:`law_pole` with ``width`` ε). Law code 1 is the exact cap.
+REGULARISED_TRUNCATED_CODE = 3
 
 
 def truncated_toughening(speed, v0: float, alpha: float, critical_speed: float):
@@ -205,15 +205,19 @@ def interface_rate(work_ratio: float, v0: float, inv_alpha: float, law: float,
     inverts the law's toughening G(v) for the crack speed v = −dã/dt̃:
 
     - 0, Gent–Schultz: :func:`gent_schultz_rate`, exactly (the default law, bit for bit).
-    - 1, truncated (:func:`truncated_toughening`): v = ṽ0 (G − 1)^(1/α) up to
-      G_C = 1 + (ṽ_C/ṽ0)^α. Above G_C the law gives no speed (any v ≥ v_C has G = G_C): the
-      crack runs as fast as the motion needs to hold G at G_C. Regularised: on
-      G_C < G < G_pole = ``max_toughening`` (the caller sets G_C (1 + :data:`TRUNCATION_WIDTH`))
-      v = ṽ_C (G_pole − G_C)/(G_pole − G), continuous at G_C and with a pole at G_pole.
+    - 1, truncated (:func:`truncated_toughening`): v = ṽ0 (G − 1)^(1/α) up to the cap
+      G_C = ``max_toughening`` = 1 + (ṽ_C/ṽ0)^α. At G_C the law gives no speed (any v ≥ ṽ_C
+      has G = G_C): the crack runs as fast as the motion needs to hold G at G_C, which the
+      kernel's *capped mode* imposes (``kernel.rhs``: dG/dt̃ = 0, docs/models.md). This
+      function is the *free mode*: above G_C it returns −ṽ_C, the law's value at the cap,
+      which a free step may see between the kernel's locations of the crossing.
     - 2, bounded (:func:`bounded_toughening`): v = ṽ0 ((G − 1)(Λ − 1)/(Λ − G))^(1/α) for
       1 < G < Λ = ``max_toughening``, a pole at Λ.
+    - 3, :data:`REGULARISED_TRUNCATED_CODE` (for comparison only): the truncated law up to
+      G_C = 1 + (ṽ_C/ṽ0)^α, and on G_C < G < G_pole = ``max_toughening`` the former
+      regularisation v = ṽ_C (G_pole − G_C)/(G_pole − G), continuous at G_C, a pole at G_pole.
 
-    At and above the pole (G ≥ G_pole, G ≥ Λ) no speed holds the crack: −inf is returned.
+    At and above a pole (G ≥ Λ, G ≥ G_pole) no speed holds the crack: −inf is returned.
     The exact solution never gets there while shrinking the contact lowers G (the diverging
     speed keeps it out, like ã² − δ̃ → 0 on the closing side); the kernel rejects a stage
     that does, and where shrinking no longer lowers G (the fold ∂G/∂ã ≤ 0) the contact
@@ -224,9 +228,9 @@ def interface_rate(work_ratio: float, v0: float, inv_alpha: float, law: float,
     work_ratio : float  [-]      G > 0
     v0 : float  [-]              ṽ0
     inv_alpha : float  [-]       1/α
-    law : float  [-]             0, 1 or 2 (float: the kernel's model array holds it)
+    law : float  [-]             0, 1, 2 or 3 (float: the kernel's model array holds it)
     critical_speed : float  [-]  ṽ_C = v_C/(ω_n a_r) (truncated law; else unused)
-    max_toughening : float  [-]  the pole: G_pole (truncated), Λ (bounded); else unused
+    max_toughening : float  [-]  the cap G_C (truncated), the pole Λ (bounded), G_pole (3)
     """
     # Gent–Schultz's branches are :func:`gent_schultz_rate`'s expressions, repeated (numba
     # compiles this function alone; a test checks law 0 against it bit for bit)
@@ -238,9 +242,13 @@ def interface_rate(work_ratio: float, v0: float, inv_alpha: float, law: float,
         return 0.0
     if work_ratio == 1.0 or math.isnan(work_ratio):
         return 0.0
+    if law == 1.0:
+        if work_ratio <= max_toughening:
+            return -v0 * (work_ratio - 1.0) ** inv_alpha
+        return -critical_speed
     if work_ratio >= max_toughening:
         return -np.inf
-    if law == 1.0:
+    if law == 3.0:
         g_c = 1.0 + (critical_speed / v0) ** (1.0 / inv_alpha)
         if work_ratio <= g_c:
             return -v0 * (work_ratio - 1.0) ** inv_alpha
@@ -253,9 +261,10 @@ def interface_slope(work_ratio: float, v0: float, inv_alpha: float, law: float,
                     critical_speed: float, max_toughening: float) -> float:
     """d(dã/dt̃)/dG [-] of :func:`interface_rate` (same arguments)::
 
-        truncated, G_C < G < G_pole:  −ṽ_C (G_pole − G_C) / (G_pole − G)²
-        bounded, 1 < G < Λ:           −(ṽ0/α) q^(1/α − 1) (Λ − 1)² / (Λ − G)²,
-                                      q = (G − 1)(Λ − 1)/(Λ − G)
+        truncated, G > G_C:                0 (the free mode's constant −ṽ_C)
+        regularised, G_C < G < G_pole:     −ṽ_C (G_pole − G_C) / (G_pole − G)²
+        bounded, 1 < G < Λ:                −(ṽ0/α) q^(1/α − 1) (Λ − 1)² / (Λ − G)²,
+                                           q = (G − 1)(Λ − 1)/(Λ − G)
 
     Gent–Schultz's :func:`gent_schultz_slope` elsewhere below the pole; −inf at and above it.
     """
@@ -266,9 +275,13 @@ def interface_slope(work_ratio: float, v0: float, inv_alpha: float, law: float,
         return -v0 * inv_alpha if inv_alpha == 1.0 else 0.0
     if law == 0.0:
         return -v0 * inv_alpha * (work_ratio - 1.0) ** (inv_alpha - 1.0)
+    if law == 1.0:
+        if work_ratio <= max_toughening:
+            return -v0 * inv_alpha * (work_ratio - 1.0) ** (inv_alpha - 1.0)
+        return 0.0
     if work_ratio >= max_toughening:
         return -np.inf
-    if law == 1.0:
+    if law == 3.0:
         g_c = 1.0 + (critical_speed / v0) ** (1.0 / inv_alpha)
         if work_ratio <= g_c:
             return -v0 * inv_alpha * (work_ratio - 1.0) ** (inv_alpha - 1.0)
@@ -281,10 +294,11 @@ def interface_slope(work_ratio: float, v0: float, inv_alpha: float, law: float,
 
 
 def law_pole(law: str, v0: float, alpha: float, critical_speed: float | None,
-             max_toughening: float | None, width: float = TRUNCATION_WIDTH) -> float:
-    """The G at which the opening speed of ``law`` diverges [-] (the ``max_toughening``
-    argument of :func:`interface_rate`): inf for Gent–Schultz, G_C (1 + ``width``) for the
-    truncated law (G_C = 1 + (ṽ_C/ṽ0)^α), Λ for the bounded law."""
+             max_toughening: float | None, width: float = 0.0) -> float:
+    """The largest G the opening toughening of ``law`` reaches [-] (the ``max_toughening``
+    argument of :func:`interface_rate`): inf for Gent–Schultz, the cap G_C = 1 + (ṽ_C/ṽ0)^α
+    for the truncated law, the pole Λ for the bounded law. With ``width`` ε > 0 the truncated
+    law's former regularisation's pole G_C (1 + ε) (law code :data:`REGULARISED_TRUNCATED_CODE`)."""
     if law == "truncated":
         return (1.0 + (critical_speed / v0) ** alpha) * (1.0 + width)
     if law == "bounded":

@@ -106,16 +106,17 @@ def synthetic_ensemble():
 @pytest.fixture
 def assert_jacobian_matches_central_differences():
     """A function (t, y, m) asserting that the compiled kernel's analytic Jacobian and ∂f/∂t̃
-    at (t̃, y) with the model array m equal central differences of its rhs (steps 1e-7,
+    at (t̃, y) with the model array m (in the truncated law's mode ``capped``, 0 free or 1
+    capped) equal central differences of its rhs (steps 1e-7,
     relative 1e-5: the differences' truncation and rounding are ~1e-7 there); returns the
     Jacobian."""
     import numpy as np
 
     from vibrosweep import kernel as K
 
-    def check(t, y, m):
+    def check(t, y, m, capped=0):
         jac, dfdt = np.empty((3, 3)), np.empty(3)
-        K.jacobian(t, y, m, jac, dfdt)
+        K.jacobian(t, y, m, jac, dfdt, capped)
         fd = np.empty((3, 3))
         for c in range(3):
             h = 1e-7 * max(1.0, abs(y[c]))
@@ -123,12 +124,12 @@ def assert_jacobian_matches_central_differences():
             yp[c] += h
             ym[c] -= h
             fp, fm = np.empty(5), np.empty(5)
-            assert K.rhs(t, yp, m, fp) and K.rhs(t, ym, m, fm)
+            assert K.rhs(t, yp, m, fp, capped) and K.rhs(t, ym, m, fm, capped)
             fd[:, c] = (fp[:3] - fm[:3]) / (2 * h)
         np.testing.assert_allclose(jac, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
         fp, fm = np.empty(5), np.empty(5)
-        K.rhs(t + 1e-7, y, m, fp)
-        K.rhs(t - 1e-7, y, m, fm)
+        K.rhs(t + 1e-7, y, m, fp, capped)
+        K.rhs(t - 1e-7, y, m, fm, capped)
         np.testing.assert_allclose(dfdt, (fp[:3] - fm[:3]) / 2e-7, rtol=1e-5,
                                    atol=1e-6 * np.abs(fp[:3]).max())
         return jac

@@ -129,8 +129,9 @@ H_MIN_IMPLICIT = 1e-14
 #: η = CAP_EVENT_TOL × rtol, relative (G within G_C (1 ± η) entering the cap, −ã' within
 #: [ṽ_C (1 − η), ṽ_C) leaving it); a step that crosses farther is retried shorter (secant).
 CAP_EVENT_TOL = 0.01
-#: A retried step is not shortened below this fraction, nor kept above 1 − it.
-CAP_SECANT_MIN = 0.01
+#: A retried step is shortened to at most this fraction of itself (the secant's estimate may
+#: lie closer to its end when the switch function is curved).
+CAP_SECANT_MAX = 0.99
 #: Rate κ τ of the capped mode's drift correction dG/dt̃ = −κ (G − G_C) (Baumgarte), in units
 #: of 1/τ, τ = min(T̃, 1): the drift (the steps' local error, and the location's η) decays
 #: e-fold within a period, and κ h ≤ 1 stays far inside the explicit steps' stability region.
@@ -808,7 +809,7 @@ def _cap_event(t0, y0, da0, t1, y1, da1, capped, m, eta):
             g0 = contact(y0[2], y0[0] + drive(t0, m)[0], m)[1]
             if g0 < gc * (1.0 - eta):  # crossed from below: locate the crossing
                 theta = (gc - g0) / (g1 - g0)
-                return CAP_RETRY, min(max(theta, CAP_SECANT_MIN), 1.0 - CAP_SECANT_MIN)
+                return CAP_RETRY, min(theta, CAP_SECANT_MAX)
         if _beyond_fold(t1, y1, m):
             return CAP_FOLD, 1.0
         if -capped_rate_gradient(t1, y1, m)[0] >= vc:
@@ -824,7 +825,7 @@ def _cap_event(t0, y0, da0, t1, y1, da1, capped, m, eta):
         return CAP_SWITCH, 1.0
     target = vc * (1.0 - 0.5 * eta)
     theta = (v0 - target) / (v0 - v1)
-    return CAP_RETRY, min(max(theta, CAP_SECANT_MIN), 1.0 - CAP_SECANT_MIN)
+    return CAP_RETRY, min(theta, CAP_SECANT_MAX)
 
 
 @njit(cache=True)
@@ -1019,9 +1020,19 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
                                        capped, m, eta)
             if switch == CAP_RETRY:
                 # the step crossed the switch: retried shorter (not an error rejection, so it
-                # does not count towards the fallback)
+                # does not count towards the fallback) or, where the crossing lies within
+                # H_MIN_EXPLICIT τ of the step's start, switched there
                 iwork[I_REJECTED] += 1
-                h *= theta
+                if h * theta >= H_MIN_EXPLICIT * scale_t:
+                    h *= theta
+                    continue
+                iwork[I_CAPPED] = 1 - capped
+                iwork[I_RHS] += 1
+                if not rhs(t, y, m, k[0], iwork[I_CAPPED]):
+                    work[W_T] = t
+                    work[W_H] = h
+                    work[W_TDET] = t
+                    return R_DETACHED
                 continue
         if not ok and capped == 1 and _fold_time(t, y, m) < VANISH_TIME * scale_t:
             # on the cap the contact vanishes at once at the fold (G_ã → 0): within a

@@ -222,7 +222,7 @@ def capped_rate_gradient(t, y, m):
     x = y[0]
     v = y[1]
     a = y[2]
-    xb, dxb, xk, dxk = drive(t, m)
+    xb, dxb, _xk, _dxk = drive(t, m)
     delta = x + xb
     _s, g, _fc, _fc_da, _fc_dd, g_da, g_dd = contact(a, delta, m)
     g_aa, g_ad, g_d2 = contact_curvature(a, delta, m)
@@ -778,8 +778,8 @@ def _cap_mode_at(t, y, m, eta):
     least ṽ_C there to hold it (:func:`capped_rate_gradient`), else 0 (free)."""
     if m[M_LAW] != 1.0 or not y[2] > 0.0:
         return 0
-    xb, dxb, xk, dxk = drive(t, m)
-    s, g, _fc, _fa, _fd, g_da, g_dd = contact(y[2], y[0] + xb, m)
+    xb = drive(t, m)[0]
+    s, g, _fc, _fa, _fd, g_da, _gd = contact(y[2], y[0] + xb, m)
     if not (s > 0.0 and g >= m[M_MAX_TOUGH] * (1.0 - eta) and g_da > 0.0):
         return 0
     return 1 if -capped_rate_gradient(t, y, m)[0] >= m[M_CRIT_SPEED] else 0
@@ -833,7 +833,7 @@ def _fold_time(t, y, m):
     """Time [-] the capped mode at (t̃, y) has left to the fold, estimated as G_ã/(−2 dG_ã/dt̃)
     (along the cap G_ã vanishes like the square root of the time left); 0 at or beyond the
     fold, inf while G_ã grows."""
-    xb, dxb, xk, dxk = drive(t, m)
+    xb, dxb, _xk, _dxk = drive(t, m)
     delta = y[0] + xb
     g_da = contact(y[2], delta, m)[5]
     if not g_da > 0.0:

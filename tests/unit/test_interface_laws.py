@@ -1,7 +1,9 @@
 """Interface laws ([interface] law) and the strength criterion ([detachment] criterion):
 the laws against their closed forms and inversions, the limits that give back the default
-law's pull-off, the regularisation of the truncated law, the abrupt detachment, the strength
-criterion's crossing, the config keys and the compiled kernel against its plain-Python twin."""
+law's pull-off, the truncated law's exact cap (its capped mode against the constraint it
+holds, its Jacobian against differences, its pull-off against a tight solve and against the
+former regularisation's ε → 0 limit), the abrupt detachment, the strength criterion's
+crossing, the config keys and the compiled kernel against its plain-Python twin."""
 import json
 import math
 import os
@@ -32,6 +34,7 @@ PROTOCOL = Protocol(vibration_on=1.0, unloading_start=20.0)
 SCENE = Vibration(4.0, 16.62)
 V0, INV_ALPHA = STUDY.v0, 1.0 / STUDY.alpha
 TRUNCATED, BOUNDED = float(ph.LAW_CODES["truncated"]), float(ph.LAW_CODES["bounded"])
+REGULARISED = float(ph.REGULARISED_TRUNCATED_CODE)
 
 
 def _run(params, vibration=SCENE, method="dopri5", **options):
@@ -65,15 +68,30 @@ def test_truncated_law_inverts_its_toughening_below_the_critical_speed(speed):
                                                                                         rel=1e-12)
 
 
-def test_truncated_law_is_capped_and_regularised_by_a_pole_above_the_cap():
+def test_truncated_law_is_capped_at_the_critical_speed():
     v_c = 0.3
     g_c = 1.0 + (v_c / V0) ** STUDY.alpha
     assert float(ph.truncated_toughening(10 * v_c, V0, STUDY.alpha, v_c)) == pytest.approx(g_c)
-    pole = ph.law_pole("truncated", V0, STUDY.alpha, v_c, None)
-    assert pole == pytest.approx(g_c * (1 + ph.TRUNCATION_WIDTH), rel=1e-15)
+    cap = ph.law_pole("truncated", V0, STUDY.alpha, v_c, None)
+    assert cap == pytest.approx(g_c, rel=1e-15)
 
     def speed(g):
-        return -ph.interface_rate(g, V0, INV_ALPHA, TRUNCATED, v_c, pole)
+        return -ph.interface_rate(g, V0, INV_ALPHA, TRUNCATED, v_c, cap)
+    # the free mode: the law up to G_C, continuous there, and its value v_C above (the kernel's
+    # capped mode holds G at G_C instead)
+    assert speed(g_c * (1 - 1e-13)) == pytest.approx(v_c, rel=1e-9)
+    assert speed(cap) == pytest.approx(v_c, rel=1e-12)
+    assert speed(g_c * (1 + 1e-13)) == speed(2 * g_c) == v_c
+
+
+def test_the_former_regularisation_has_its_pole_above_the_cap():
+    v_c, width = 0.3, 1e-4
+    g_c = 1.0 + (v_c / V0) ** STUDY.alpha
+    pole = ph.law_pole("truncated", V0, STUDY.alpha, v_c, None, width=width)
+    assert pole == pytest.approx(g_c * (1 + width), rel=1e-15)
+
+    def speed(g):
+        return -ph.interface_rate(g, V0, INV_ALPHA, REGULARISED, v_c, pole)
     # continuous at G_C, v_C (G_pole − G_C)/(G_pole − G) above it, no speed at the pole
     assert speed(g_c * (1 - 1e-13)) == pytest.approx(v_c, rel=1e-9)
     assert speed(g_c * (1 + 1e-13)) == pytest.approx(v_c, rel=1e-9)
@@ -104,10 +122,15 @@ def test_bounded_law_is_gent_schultz_at_low_speed_and_saturates_at_its_cap():
 
 
 @pytest.mark.parametrize("law,v_c,cap,g", [
-    (TRUNCATED, 0.3, None, 5.0), (TRUNCATED, 0.3, None, 17.1), (TRUNCATED, 0.3, None, 17.2),
-    (BOUNDED, math.inf, 5.0, 1.5), (BOUNDED, math.inf, 5.0, 4.9), (BOUNDED, math.inf, 1.6, 1.1)])
+    (TRUNCATED, 0.3, None, 5.0), (TRUNCATED, 0.3, None, 17.1), (TRUNCATED, 0.3, None, 30.0),
+    (REGULARISED, 0.3, None, 22.6474), (BOUNDED, math.inf, 5.0, 1.5),
+    (BOUNDED, math.inf, 5.0, 4.9), (BOUNDED, math.inf, 1.6, 1.1)])
 def test_slopes_match_central_differences(law, v_c, cap, g):
-    pole = cap if law == BOUNDED else ph.law_pole("truncated", V0, STUDY.alpha, v_c, None)
+    # G_C = 22.6463 at v_C = 0.3: 30 is above the cap (slope 0), 22.6474 inside the former
+    # regularisation's ε = 1e-4 (its pole at 22.6486)
+    width = 1e-4 if law == REGULARISED else 0.0
+    pole = cap if law == BOUNDED else ph.law_pole("truncated", V0, STUDY.alpha, v_c, None,
+                                                  width=width)
     h = 1e-7 * g
     numeric = (ph.interface_rate(g + h, V0, INV_ALPHA, law, v_c, pole)
                - ph.interface_rate(g - h, V0, INV_ALPHA, law, v_c, pole)) / (2 * h)
@@ -171,31 +194,115 @@ def test_huge_strength_equals_the_default(default_result):
     assert result.n_steps == default_result.n_steps
 
 
-# ---- the truncated law's regularisation and the abrupt detachment -----------------------------
-def _run_workspace(params, vibration=SCENE, width=ph.TRUNCATION_WIDTH):
-    options = SolverOptions(method="dopri5", error_estimate=False)
+# ---- the truncated law's exact cap: the capped mode ------------------------------------------
+def _cap_state(lam, a, t=2.013, v=-0.4, excess=0.0):
+    """A state (x̃, x̃', ã) at t̃ (after onset) on the study scene's cap G = G_C (1 + excess) at
+    v_C = 0.3, on the half-space (lam 0) or a layer λ = lam; and its model array."""
+    params = replace(STUDY, law="truncated", critical_speed=0.3, inverse_layer_thickness=lam)
+    m = Workspace(params, PROTOCOL, SCENE, SolverOptions(), HistoryOptions()).m
+    g = m[K.M_MAX_TOUGH] * (1.0 + excess)
+    delta = float(ph.jkr_indentation(a, g, lam))
+    return np.array([delta - K.drive(t, m)[0], v, a, 0.0, 0.0]), m, t
+
+
+def _work_ratio(t, y, m):
+    return K.contact(y[2], y[0] + K.drive(t, m)[0], m)[1]
+
+
+@pytest.mark.parametrize("lam", [0.0, 0.3])
+@pytest.mark.parametrize("a,v", [(2.5, -0.4), (4.0, -3.0), (2.0, 1.5)])
+@pytest.mark.parametrize("excess", [0.0, 1e-3])
+def test_the_capped_mode_holds_G_at_the_cap(lam, a, v, excess):
+    # along the capped flow dG/dt̃ = −κ (G − G_C): 0 on the cap, the drift correction off it;
+    # dG/dt̃ by central differences of G along the flow (independent of the mode's algebra)
+    y, m, t = _cap_state(lam, a, v=v, excess=excess)
+    assert K.contact(y[2], y[0] + K.drive(t, m)[0], m)[5] > 0.0  # before the fold
+    f = np.empty(5)
+    assert K.rhs(t, y, m, f, 1)
+    h = 1e-6
+    rate = (_work_ratio(t + h, y + h * f, m) - _work_ratio(t - h, y - h * f, m)) / (2 * h)
+    g_c = m[K.M_MAX_TOUGH]
+    kappa = K.CAP_RELAXATION / K.threshold_time_scale(m[K.M_PERIOD])
+    # the scale of dG/dt̃'s terms, G_δ δ̃': differences of G ~ 20 over 2e-6 carry ~1e-9 of it
+    scale = abs(K.contact(y[2], y[0] + K.drive(t, m)[0], m)[6] * (v + K.drive(t, m)[1]))
+    assert rate == pytest.approx(-kappa * (_work_ratio(t, y, m) - g_c), abs=1e-6 * scale)
+
+
+@pytest.mark.parametrize("lam", [0.0, 0.3])
+@pytest.mark.parametrize("a,v,excess", [(2.5, -0.4, 0.0), (4.0, -3.0, 1e-3), (2.0, 1.5, -1e-3)])
+def test_the_capped_mode_jacobian_matches_central_differences(
+        lam, a, v, excess, assert_jacobian_matches_central_differences):
+    """Jacobian, ∂f/∂t̃ and the variational equations of the capped mode (its ã row depends
+    on x̃' too) against central differences of its rhs."""
+    y, m, t = _cap_state(lam, a, v=v, excess=excess)
+    jac = assert_jacobian_matches_central_differences(t, y, m, capped=1)
+    assert jac[2, 1] != 0.0
+    yv = np.concatenate([y, np.eye(3).ravel()])
+    outv = np.empty(K.VARIATIONAL_SIZE)
+    assert K.rhs(t, yv, m, outv, 1)
+    np.testing.assert_allclose(outv[5:].reshape(3, 3), jac, rtol=1e-13, atol=1e-300)
+
+
+def test_the_capped_mode_refuses_a_state_at_or_beyond_the_fold():
+    # G_ã ≤ 0: no crack speed holds G at G_C (the contact vanishes at once)
+    a = (m_gc := _cap_state(0.0, 2.0)[1][K.M_MAX_TOUGH]) and (m_gc / 6.0) ** (1.0 / 3.0)
+    for factor, ok in ((1.01, True), (1.0, False), (0.99, False)):  # fold at ã³ = G_C/6
+        y, m, t = _cap_state(0.0, a * factor)
+        assert K.rhs(t, y, m, np.empty(5), 1) is ok
+        assert K._beyond_fold(t, y, m) is not ok
+
+
+@pytest.mark.parametrize("lam", [0.3, 1.0])
+@pytest.mark.parametrize("a", [0.8, 2.0, 4.0])
+def test_the_fold_on_a_layer_is_the_sign_of_its_dG_da(lam, a):
+    params = replace(STUDY, inverse_layer_thickness=lam)
+    m = Workspace(params, PROTOCOL, SCENE, SolverOptions(), HistoryOptions()).m
+    dh = float(ph.jkr_indentation(a, 0.0, lam))  # the layer's Hertz indentation δ̃_H(ã)
+    for s in (0.5 * a * a, 2 * a * a, 4 * a * a, 6 * a * a, 12 * a * a):
+        y = np.array([dh - s, 0.0, a, 0.0, 0.0])  # t = 0 < t_on: δ̃ = x̃
+
+        def g(r, delta=dh - s):
+            return float(ph.work_of_adhesion_ratio(r, delta, lam))
+        slope = (g(a * (1 + 1e-7)) - g(a * (1 - 1e-7))) / (2e-7 * a)
+        assert K._beyond_fold(0.0, y, m) is (slope <= 0), (s, slope)
+
+
+# ---- the truncated law's pull-off: tight solve, the former regularisation, abrupt detachment -
+def _run_workspace(params, vibration=SCENE, width=0.0, rtol=1e-6):
+    """A dopri5 run under the truncated law's exact cap (width 0) or its former regularisation
+    of width ε (law code 3), returned with its workspace."""
+    options = SolverOptions(method="dopri5", error_estimate=False, rtol=rtol, atol=1e-3 * rtol)
     ws = Workspace(params, PROTOCOL, vibration, options, HistoryOptions())
-    ws.m[K.M_MAX_TOUGH] = ph.law_pole(params.law, params.v0, params.alpha,
-                                      params.critical_speed, params.max_toughening, width=width)
+    if width:
+        ws.m[K.M_LAW] = REGULARISED
+        ws.m[K.M_MAX_TOUGH] = ph.law_pole(params.law, params.v0, params.alpha,
+                                          params.critical_speed, params.max_toughening,
+                                          width=width)
     status = run_kernel(ws, options, math.inf)
     return result_from_workspace(ws, status, 0.0, "dopri5"), ws
 
 
-def _pull_off_with_width(params, width, vibration=SCENE):
-    return _run_workspace(params, vibration, width)[0]
-
-
-def test_the_regularisation_width_does_not_move_the_pull_off_to_1e_3():
+def test_the_exact_cap_pull_off_equals_a_tight_solve_and_the_regularisations_limit():
     params = replace(STUDY, law="truncated", critical_speed=0.3)
-    width = ph.TRUNCATION_WIDTH
-    results = {w: _pull_off_with_width(params, w) for w in (10 * width, width, width / 10)}
-    assert all(r.status == Status.DETACHED for r in results.values())
-    used = results[width].pull_off
-    assert used == _run(params, error_estimate=False).pull_off
-    # measured: 2.3e-6 (1e-3 → 1e-4) relative, and 1e-4 → 1e-5 less; the regularisation's
-    # effect itself (the truncation lowers this pull-off by 1.6 %) is far larger
-    for other in (10 * width, width / 10):
-        assert abs(results[other].pull_off - used) < 1e-3 * used
+    result = _run(params, error_estimate=False)
+    tight = _run_workspace(params, rtol=1e-9)[0]
+    assert result.status == tight.status == Status.DETACHED
+    assert result.pull_off == _run_workspace(params)[0].pull_off
+    # measured 1.5e-6 at the default rtol 1e-6; 1e-5 is the brute-force pull-off's solver
+    # noise at that rtol (see the limits above)
+    assert result.pull_off == pytest.approx(tight.pull_off, rel=1e-5)
+    # the former regularisation at ε = 1e-3, 1e-4, 1e-5, solved as tightly: its differences
+    # shrink tenfold per decade (2.3e-6, 2.2e-7 relative), so its ε → 0 limit is the last
+    # value minus the geometric rest of the series. The exact cap is that limit, well within
+    # a tenth of the last difference (measured: 3e-10 relative, the limit's own ~1e-9 noise)
+    reg = [_run_workspace(params, width=w, rtol=1e-9)[0] for w in (1e-3, 1e-4, 1e-5)]
+    assert all(r.status == Status.DETACHED for r in reg)
+    p3, p4, p5 = (r.pull_off for r in reg)
+    ratio = (p4 - p5) / (p3 - p4)
+    assert 0.05 < ratio < 0.2  # the geometric convergence the extrapolation assumes
+    limit = p5 - (p4 - p5) * ratio / (1 - ratio)
+    assert abs(tight.pull_off - limit) < 0.1 * abs(p4 - p5)
+    assert abs(tight.pull_off - p5) < abs(tight.pull_off - p4) < abs(tight.pull_off - p3)
 
 
 @pytest.mark.parametrize("method", ["dopri5", "envelope"])

@@ -245,9 +245,9 @@ def test_the_capped_mode_jacobian_matches_central_differences(
 
 def test_the_capped_mode_refuses_a_state_at_or_beyond_the_fold():
     # G_ã ≤ 0: no crack speed holds G at G_C (the contact vanishes at once)
-    a = (m_gc := _cap_state(0.0, 2.0)[1][K.M_MAX_TOUGH]) and (m_gc / 6.0) ** (1.0 / 3.0)
-    for factor, ok in ((1.01, True), (1.0, False), (0.99, False)):  # fold at ã³ = G_C/6
-        y, m, t = _cap_state(0.0, a * factor)
+    fold = (_cap_state(0.0, 2.0)[1][K.M_MAX_TOUGH] / 6.0) ** (1.0 / 3.0)  # ã³ = G_C/6 there
+    for factor, ok in ((1.01, True), (1.0 + 1e-9, True), (1.0 - 1e-9, False), (0.99, False)):
+        y, m, t = _cap_state(0.0, fold * factor)
         assert K.rhs(t, y, m, np.empty(5), 1) is ok
         assert K._beyond_fold(t, y, m) is not ok
 
@@ -294,7 +294,7 @@ def test_the_exact_cap_pull_off_equals_a_tight_solve_and_the_regularisations_lim
     # the former regularisation at ε = 1e-3, 1e-4, 1e-5, solved as tightly: its differences
     # shrink tenfold per decade (2.3e-6, 2.2e-7 relative), so its ε → 0 limit is the last
     # value minus the geometric rest of the series. The exact cap is that limit, well within
-    # a tenth of the last difference (measured: 3e-10 relative, the limit's own ~1e-9 noise)
+    # a tenth of the last difference (measured: 4e-10 relative, that difference 2.3e-7)
     reg = [_run_workspace(params, width=w, rtol=1e-9)[0] for w in (1e-3, 1e-4, 1e-5)]
     assert all(r.status == Status.DETACHED for r in reg)
     p3, p4, p5 = (r.pull_off for r in reg)

@@ -1184,4 +1184,8 @@ def config_fingerprint(cfg: RunConfig) -> str:
             relevant.pop(section, None)
     if "ensemble" in relevant:  # the draws, not where the fit file lies
         relevant["ensemble"] = {k: v for k, v in relevant["ensemble"].items() if k != "from"}
+    if relevant.get("interface", {}).get("law") == "truncated":
+        # the truncated law's cap is exact since issue 15 (docs/models.md), no longer
+        # regularised: its results changed, so files written before do not resume
+        relevant["interface"] = {**relevant["interface"], "cap": "exact"}
     return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode("utf-8")).hexdigest()

@@ -391,6 +391,24 @@ def test_absent_or_default_sections_keep_the_fingerprint(study_config):
     assert config_from_dict(cfg.resolved).params == cfg.params
 
 
+def test_a_truncated_law_config_has_a_new_fingerprint(study_config):
+    # its results changed with the exact cap: written before it, the fingerprint was the
+    # digest of the resolved config alone (as it still is for the other laws)
+    import hashlib
+    import json
+
+    def digest(cfg):  # the rule before: the resolved config less its execution, default
+        # model and study sections (these configs have the defaults)
+        relevant = {k: v for k, v in cfg.resolved.items()
+                    if k not in ("execution", "model", "study")}
+        return hashlib.sha256(json.dumps(relevant, sort_keys=True).encode()).hexdigest()
+    truncated = config_from_dict(_config(study_config, interface={"critical_speed": 0.3}))
+    bounded = config_from_dict(_config(study_config, interface={"max_toughening": 5.0}))
+    assert truncated.resolved["interface"] == {"law": "truncated", "critical_speed": 0.3}
+    assert config_fingerprint(truncated) != digest(truncated)
+    assert config_fingerprint(bounded) == digest(bounded)
+
+
 def test_physical_keys_convert_with_the_rig_scales(rig_config):
     data = rig_config({"amplitude_um": 20.0, "frequency_Hz": 300.0})
     cfg = config_from_dict(data, overrides=["interface.critical_speed_um_per_s=3000",

@@ -93,7 +93,9 @@ WORK_SIZE = 31
 #: the truncated law's mode (docs/models.md): 0 free (the law's v(G)), 1 capped (G held at G_C,
 #: :func:`capped_rate_gradient`); fixed within a step, switched at located step ends
 I_CAPPED = 17
-IWORK_SIZE = 18
+#: the truncated law's switches made (either way) and steps retried shorter to locate one
+I_CAP_SWITCHES, I_CAP_RETRIES = 18, 19
+IWORK_SIZE = 20
 # ring columns: t̃, ∫F̃_k, F̃_k, ∫ã, ã, ã', ∫ã'² dt̃, and the running crack-speed diagnostics
 # up to the node: max −ã', max ã', unloading time beyond the calibrated speed, unloading time
 R_T, R_IF, R_F, R_IA, R_A, R_DA, R_Q, R_VOPEN, R_VCLOSE, R_TBEYOND, R_TOBS = range(11)
@@ -128,10 +130,10 @@ H_MIN_IMPLICIT = 1e-14
 #: The truncated law's switches between its free and capped modes are located at step ends to
 #: η = CAP_EVENT_TOL × rtol, relative (G within G_C (1 ± η) entering the cap, −ã' within
 #: [ṽ_C (1 − η), ṽ_C) leaving it); a step that crosses farther is retried shorter (secant).
-CAP_EVENT_TOL = 0.01
+CAP_EVENT_TOL = 1.0
 #: A retried step is shortened to at most this fraction of itself (the secant's estimate may
 #: lie closer to its end when the switch function is curved).
-CAP_SECANT_MAX = 0.99
+CAP_SECANT_MAX = 1.0 - 1e-9
 #: Rate κ τ of the capped mode's drift correction dG/dt̃ = −κ (G − G_C) (Baumgarte), in units
 #: of 1/τ, τ = min(T̃, 1): the drift (the steps' local error, and the location's η) decays
 #: e-fold within a period, and κ h ≤ 1 stays far inside the explicit steps' stability region.
@@ -786,11 +788,41 @@ def _cap_mode_at(t, y, m, eta):
 
 
 @njit(cache=True)
+def _crossing_fraction(f0, d0, f1, h):
+    """θ in (0, 1) where a function of time with f(0) = f0 < 0, f'(0) = d0 and f(h) = f1 > 0
+    crosses 0, from the quadratic through these (its first root in (0, h]; the secant's θ
+    = f0/(f0 − f1) where the quadratic has none there)."""
+    secant = f0 / (f0 - f1)
+    c = (f1 - f0 - d0 * h) / (h * h)
+    if c == 0.0:
+        root = -f0 / d0 if d0 > 0.0 else -1.0
+    else:
+        disc = d0 * d0 - 4.0 * c * f0
+        if not disc >= 0.0:
+            return min(secant, CAP_SECANT_MAX)
+        sq = math.sqrt(disc)
+        # the roots (−d0 ± sq)/(2c), the smaller positive one, without cancellation
+        q = -0.5 * (d0 + sq) if d0 >= 0.0 else -0.5 * (d0 - sq)
+        r1 = q / c
+        r2 = f0 / q if q != 0.0 else -1.0
+        root = -1.0
+        for r in (r1, r2):
+            if 0.0 < r <= h and (root < 0.0 or r < root):
+                root = r
+    if not (0.0 < root <= h):
+        return min(secant, CAP_SECANT_MAX)
+    return min(root / h, CAP_SECANT_MAX)
+
+
+@njit(cache=True)
 def _cap_event(t0, y0, da0, t1, y1, da1, capped, m, eta):
     """The truncated law's switch at the end of an accepted step (t̃0, y0, ã'0) → (t̃1, y1, ã'1)
-    in mode ``capped``: (CAP_STAY, 1), (CAP_SWITCH, 1) to the other mode, (CAP_FOLD, 1) at
-    the cap beyond the fold (the abrupt detachment), or (CAP_RETRY, θ): the step crossed the
-    switch by more than η (relative), retry it with h θ, θ the secant estimate of the crossing.
+    in mode ``capped``: (CAP_STAY, 1, 0), (CAP_SWITCH, 1, 0) to the other mode, (CAP_FOLD, 1, 0)
+    at the cap beyond the fold (the abrupt detachment), or (CAP_RETRY, θ, f): the step crossed
+    the switch by more than η (relative), to f > 0 of its switching function (G − G_C
+    entering, ṽ_C (1 − η/2) + ã' leaving); retry it with h θ, θ the crossing of the quadratic
+    through the switching function's value and slope at the start and f (or the secant's,
+    :func:`_crossing_fraction`).
 
     Free → capped where the step ends at G within G_C (1 ± η) (or above, when it started
     there) while opening and the motion needs at least ṽ_C to hold G there (else G falls
@@ -801,31 +833,39 @@ def _cap_event(t0, y0, da0, t1, y1, da1, capped, m, eta):
     vc = m[M_CRIT_SPEED]
     if capped == 0:
         if not da1 < 0.0:
-            return CAP_STAY, 1.0
+            return CAP_STAY, 1.0, 0.0
         g1 = contact(y1[2], y1[0] + drive(t1, m)[0], m)[1]
         if g1 < gc * (1.0 - eta):
-            return CAP_STAY, 1.0
+            return CAP_STAY, 1.0, 0.0
         if g1 > gc * (1.0 + eta):
-            g0 = contact(y0[2], y0[0] + drive(t0, m)[0], m)[1]
+            xb0, dxb0, _xk, _dxk = drive(t0, m)
+            c0 = contact(y0[2], y0[0] + xb0, m)
+            g0 = c0[1]
             if g0 < gc * (1.0 - eta):  # crossed from below: locate the crossing
-                theta = (gc - g0) / (g1 - g0)
-                return CAP_RETRY, min(theta, CAP_SECANT_MAX)
+                # dG/dt̃ at the start from the free rates: G_ã ã' + G_δ̃ δ̃', δ̃' = x̃' + x̃_b'
+                dg0 = c0[5] * da0 + c0[6] * (y0[1] + dxb0)
+                return CAP_RETRY, _crossing_fraction(g0 - gc, dg0, g1 - gc, t1 - t0), g1 - gc
         if _beyond_fold(t1, y1, m):
-            return CAP_FOLD, 1.0
+            return CAP_FOLD, 1.0, 0.0
         if -capped_rate_gradient(t1, y1, m)[0] >= vc:
-            return CAP_SWITCH, 1.0
-        return CAP_STAY, 1.0
+            return CAP_SWITCH, 1.0, 0.0
+        return CAP_STAY, 1.0, 0.0
     v1 = -da1
     if v1 >= vc:
-        return CAP_STAY, 1.0
+        return CAP_STAY, 1.0, 0.0
     if v1 >= vc * (1.0 - eta):
-        return CAP_SWITCH, 1.0
+        return CAP_SWITCH, 1.0, 0.0
     v0 = -da0
     if not v0 >= vc:  # the step started below ṽ_C (just after entering): leave the cap
-        return CAP_SWITCH, 1.0
+        return CAP_SWITCH, 1.0, 0.0
     target = vc * (1.0 - 0.5 * eta)
-    theta = (v0 - target) / (v0 - v1)
-    return CAP_RETRY, min(theta, CAP_SECANT_MAX)
+    # d(−ã')/dt̃ at the start along the capped flow: −(∇ã' · y' + ∂ã'/∂t̃), y' from ã' = da0
+    _da, d_x, d_v, d_a, d_t = capped_rate_gradient(t0, y0, m)
+    xb0, dxb0, xk0, _dxk = drive(t0, m)
+    acc0 = ((contact(y0[2], y0[0] + xb0, m)[2] - 4.0 / 3.0) / m[M_K] - 2.0 * m[M_ZETA] * y0[1]
+            - (y0[0] - xk0))
+    dv0 = -(d_x * y0[1] + d_v * acc0 + d_a * da0 + d_t)
+    return CAP_RETRY, _crossing_fraction(target - v0, -dv0, target - v1, t1 - t0), target - v1
 
 
 @njit(cache=True)
@@ -975,6 +1015,9 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
         iwork[I_RHS] += 1
         iwork[I_FSAL_OK] = 1
     steps = 0
+    retry_h = 0.0  # the last retried step size from this start and its overshoot
+    retry_f = 0.0
+    retry_h0 = 0.0  # the step size the controller chose before the retries from this start
     while steps < max_steps:
         capped = iwork[I_CAPPED]
         # the next kink: unloading start, then the end of simulated time
@@ -1016,16 +1059,28 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
         en, ok = step_error(nst, err, y, ynew, rtol, atol)
         switch = CAP_STAY
         if ok and law_cap:
-            switch, theta = _cap_event(t, y, k[0, 2], t_next if last else t + h, ynew, k[6, 2],
-                                       capped, m, eta)
+            switch, theta, f_end = _cap_event(t, y, k[0, 2], t_next if last else t + h, ynew,
+                                              k[6, 2], capped, m, eta)
             if switch == CAP_RETRY:
                 # the step crossed the switch: retried shorter (not an error rejection, so it
                 # does not count towards the fallback) or, where the crossing lies within
-                # H_MIN_EXPLICIT τ of the step's start, switched there
+                # H_MIN_EXPLICIT τ of the step's start, switched there. A second overshoot
+                # from the same start refines by the secant through the two (the end value
+                # is smooth in h beyond the crossing; the quadratic's error is not)
+                if retry_h > h and retry_f > f_end > 0.0:
+                    h_secant = h - f_end * (h - retry_h) / (f_end - retry_f)
+                    if 0.0 < h_secant < h:
+                        theta = h_secant / h
+                if retry_h == 0.0:
+                    retry_h0 = h
+                retry_h = h
+                retry_f = f_end
                 iwork[I_REJECTED] += 1
+                iwork[I_CAP_RETRIES] += 1
                 if h * theta >= H_MIN_EXPLICIT * scale_t:
                     h *= theta
                     continue
+                iwork[I_CAP_SWITCHES] += 1
                 iwork[I_CAPPED] = 1 - capped
                 iwork[I_RHS] += 1
                 if not rhs(t, y, m, k[0], iwork[I_CAPPED]):
@@ -1042,7 +1097,9 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
             work[W_H] = h
             work[W_TDET] = t
             return R_DETACHED
+        retry_h = 0.0
         if not ok:
+            retry_h0 = 0.0
             iwork[I_REJECTED] += 1
             iwork[I_NREJ_ROW] += 1
             h *= step_factor(en, order_exp, False, True)
@@ -1086,6 +1143,7 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
         if switch == CAP_SWITCH:
             # the other mode's vector field at the step end (entering the cap, ã' jumps)
             iwork[I_CAPPED] = 1 - capped
+            iwork[I_CAP_SWITCHES] += 1
             iwork[I_RHS] += 1
             if not rhs(t, y, m, k[0], iwork[I_CAPPED]):
                 switch = CAP_FOLD
@@ -1109,6 +1167,10 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
             h = h_new
         else:
             h = max(h_new, h)
+        if retry_h0 > 0.0:
+            # a step shortened to a switch: on from there at the step size chosen before
+            h = max(h, retry_h0)
+            retry_h0 = 0.0
         if y[2] <= A_DETACH:
             work[W_T] = t
             work[W_H] = h

@@ -815,57 +815,125 @@ def _crossing_fraction(f0, d0, f1, h):
 
 
 @njit(cache=True)
+def _hermite_excursion(f0, d0, f1, d1, h, margin):
+    """θ in (0, 1) of the first crossing of 0 by the cubic Hermite interpolant through
+    (0, f0, f'(0) = d0) and (h, f1, f'(h) = d1) where that cubic exceeds ``margin`` > 0
+    inside the step though both ends are below it (a switch crossed and crossed back within
+    one step), else −1. With m_i = h d_i, p'(s) = A s² + B s + m0,
+    A = 6 f0 + 3 m0 − 6 f1 + 3 m1, B = −6 f0 − 4 m0 + 6 f1 − 2 m1; the crossing by bisection
+    on [0, s*] to 1e-12, s* the first interior maximum above ``margin``."""
+    if not (f0 < 0.0 and f1 <= margin):
+        return -1.0
+    m0 = h * d0
+    m1 = h * d1
+    qa = 6.0 * f0 + 3.0 * m0 - 6.0 * f1 + 3.0 * m1
+    qb = -6.0 * f0 - 4.0 * m0 + 6.0 * f1 - 2.0 * m1
+    # the interior critical points, in increasing order
+    s1 = -1.0
+    s2 = -1.0
+    if qa == 0.0:
+        if qb != 0.0:
+            s1 = -m0 / qb
+    else:
+        disc = qb * qb - 4.0 * qa * m0
+        if disc >= 0.0:
+            sq = math.sqrt(disc)
+            r1 = (-qb - sq) / (2.0 * qa)
+            r2 = (-qb + sq) / (2.0 * qa)
+            s1 = min(r1, r2)
+            s2 = max(r1, r2)
+    for sc in (s1, s2):
+        if 0.0 < sc < 1.0 and hermite(0.0, 1.0, f0, f1, m0, m1, sc) > margin:
+            lo = 0.0
+            hi = sc
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                if hermite(0.0, 1.0, f0, f1, m0, m1, mid) > 0.0:
+                    hi = mid
+                else:
+                    lo = mid
+                if hi - lo < 1e-12:
+                    break
+            return hi
+    return -1.0
+
+
+@njit(cache=True)
+def _work_ratio_rate(t, y, da, m):
+    """(G, dG/dt̃) at (t̃, y) for the crack rate ã' = da: G_ã ã' + G_δ̃ (x̃' + x̃_b')."""
+    xb, dxb, _xk, _dxk = drive(t, m)
+    c = contact(y[2], y[0] + xb, m)
+    return c[1], c[5] * da + c[6] * (y[1] + dxb)
+
+
+@njit(cache=True)
+def _capped_speed_rate(t, y, da, m):
+    """d(−ã')/dt̃ along the capped flow at (t̃, y) with ã' = da there: −(∇ã' · y' + ∂ã'/∂t̃)
+    (:func:`capped_rate_gradient`), y' = (x̃', x̃'', ã')."""
+    _da, d_x, d_v, d_a, d_t = capped_rate_gradient(t, y, m)
+    xb, _dxb, xk, _dxk = drive(t, m)
+    acc = ((contact(y[2], y[0] + xb, m)[2] - 4.0 / 3.0) / m[M_K] - 2.0 * m[M_ZETA] * y[1]
+           - (y[0] - xk))
+    return -(d_x * y[1] + d_v * acc + d_a * da + d_t)
+
+
+@njit(cache=True)
 def _cap_event(t0, y0, da0, t1, y1, da1, capped, m, eta):
     """The truncated law's switch at the end of an accepted step (t̃0, y0, ã'0) → (t̃1, y1, ã'1)
     in mode ``capped``: (CAP_STAY, 1, 0), (CAP_SWITCH, 1, 0) to the other mode, (CAP_FOLD, 1, 0)
     at the cap beyond the fold (the abrupt detachment), or (CAP_RETRY, θ, f): the step crossed
-    the switch by more than η (relative), to f > 0 of its switching function (G − G_C
-    entering, ṽ_C (1 − η/2) + ã' leaving); retry it with h θ, θ the crossing of the quadratic
-    through the switching function's value and slope at the start and f (or the secant's,
-    :func:`_crossing_fraction`).
+    the switch by more than η (relative), ending at f of its switching function (G − G_C
+    entering, ṽ_C (1 − η/2) + ã' leaving; 0 when it crossed and crossed back); retry it with
+    h θ, θ the crossing of the quadratic through the switching function's value and slope at
+    the start and f (:func:`_crossing_fraction`), or of the cubic through its values and
+    slopes at both ends when the switch lies inside the step (:func:`_hermite_excursion`).
 
     Free → capped where the step ends at G within G_C (1 ± η) (or above, when it started
     there) while opening and the motion needs at least ṽ_C to hold G there (else G falls
-    back: stays free); capped → free where
-    the speed −ã' that holds G falls to [ṽ_C (1 − η), ṽ_C), where it meets the law's ṽ_C at
-    G_C (ã' is continuous there; entering the cap it jumps from −ṽ_C to the holding speed)."""
+    back: stays free); capped → free where the speed −ã' that holds G falls to
+    [ṽ_C (1 − η), ṽ_C), where it meets the law's ṽ_C at G_C (ã' is continuous there;
+    entering the cap it jumps from −ṽ_C to the holding speed)."""
     gc = m[M_MAX_TOUGH]
     vc = m[M_CRIT_SPEED]
+    h = t1 - t0
     if capped == 0:
+        g1, dg1 = _work_ratio_rate(t1, y1, da1, m)
+        if g1 < gc * (1.0 - eta):
+            # below the cap at both ends: did G cross it inside the step?
+            g0, dg0 = _work_ratio_rate(t0, y0, da0, m)
+            theta = _hermite_excursion(g0 - gc, dg0, g1 - gc, dg1, h, gc * eta)
+            if theta > 0.0:
+                return CAP_RETRY, theta, 0.0
+            return CAP_STAY, 1.0, 0.0
         if not da1 < 0.0:
             return CAP_STAY, 1.0, 0.0
-        g1 = contact(y1[2], y1[0] + drive(t1, m)[0], m)[1]
-        if g1 < gc * (1.0 - eta):
-            return CAP_STAY, 1.0, 0.0
         if g1 > gc * (1.0 + eta):
-            xb0, dxb0, _xk, _dxk = drive(t0, m)
-            c0 = contact(y0[2], y0[0] + xb0, m)
-            g0 = c0[1]
+            g0, dg0 = _work_ratio_rate(t0, y0, da0, m)
             if g0 < gc * (1.0 - eta):  # crossed from below: locate the crossing
-                # dG/dt̃ at the start from the free rates: G_ã ã' + G_δ̃ δ̃', δ̃' = x̃' + x̃_b'
-                dg0 = c0[5] * da0 + c0[6] * (y0[1] + dxb0)
-                return CAP_RETRY, _crossing_fraction(g0 - gc, dg0, g1 - gc, t1 - t0), g1 - gc
+                return CAP_RETRY, _crossing_fraction(g0 - gc, dg0, g1 - gc, h), g1 - gc
         if _beyond_fold(t1, y1, m):
             return CAP_FOLD, 1.0, 0.0
         if -capped_rate_gradient(t1, y1, m)[0] >= vc:
             return CAP_SWITCH, 1.0, 0.0
         return CAP_STAY, 1.0, 0.0
     v1 = -da1
+    v0 = -da0
+    target = vc * (1.0 - 0.5 * eta)
     if v1 >= vc:
+        # on the cap at both ends: did the holding speed fall below ṽ_C inside the step?
+        if v0 >= vc:
+            theta = _hermite_excursion(target - v0, -_capped_speed_rate(t0, y0, da0, m),
+                                       target - v1, -_capped_speed_rate(t1, y1, da1, m), h,
+                                       0.5 * vc * eta)
+            if theta > 0.0:
+                return CAP_RETRY, theta, 0.0
         return CAP_STAY, 1.0, 0.0
     if v1 >= vc * (1.0 - eta):
         return CAP_SWITCH, 1.0, 0.0
-    v0 = -da0
     if not v0 >= vc:  # the step started below ṽ_C (just after entering): leave the cap
         return CAP_SWITCH, 1.0, 0.0
-    target = vc * (1.0 - 0.5 * eta)
-    # d(−ã')/dt̃ at the start along the capped flow: −(∇ã' · y' + ∂ã'/∂t̃), y' from ã' = da0
-    _da, d_x, d_v, d_a, d_t = capped_rate_gradient(t0, y0, m)
-    xb0, dxb0, xk0, _dxk = drive(t0, m)
-    acc0 = ((contact(y0[2], y0[0] + xb0, m)[2] - 4.0 / 3.0) / m[M_K] - 2.0 * m[M_ZETA] * y0[1]
-            - (y0[0] - xk0))
-    dv0 = -(d_x * y0[1] + d_v * acc0 + d_a * da0 + d_t)
-    return CAP_RETRY, _crossing_fraction(target - v0, -dv0, target - v1, t1 - t0), target - v1
+    dv0 = _capped_speed_rate(t0, y0, da0, m)
+    return CAP_RETRY, _crossing_fraction(target - v0, -dv0, target - v1, h), target - v1
 
 
 @njit(cache=True)

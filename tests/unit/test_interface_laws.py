@@ -305,6 +305,31 @@ def test_the_exact_cap_pull_off_equals_a_tight_solve_and_the_regularisations_lim
     assert abs(tight.pull_off - p5) < abs(tight.pull_off - p4) < abs(tight.pull_off - p3)
 
 
+def test_on_a_layer_the_exact_cap_is_the_regularisations_limit():
+    """A layer (λ = 0.3) at X̃_b = 2, ṽ_C = 0.3: the crack rides the cap into the layer's fold
+    within the first periods (detached at onset, at a finite radius). Regression: a free
+    step that crossed the cap and came back below it within itself went unseen (the cap
+    was skipped, and the detachment came at 1.6253 instead of 1.6270)."""
+    params = replace(STUDY, law="truncated", critical_speed=0.3, inverse_layer_thickness=0.3)
+    vibration = Vibration(2.0, 16.62)
+    exact = _run_workspace(params, vibration, rtol=1e-9)[0]
+    default = _run_workspace(params, vibration)[0]
+    assert exact.status == default.status == Status.DETACHED_AT_ONSET
+    assert "abrupt" in exact.message
+    # the former regularisation at ε = 1e-2, 1e-3, 1e-4 (rtol 1e-9): detachment times
+    # 1.62877, 1.627206, 1.627027, differences shrinking by 0.11 per decade; extrapolated to
+    # ε → 0 as above, 1.6270039, and the exact cap is within 1e-7 of it (measured)
+    reg = [_run_workspace(params, vibration, width=w, rtol=1e-9)[0] for w in (1e-2, 1e-3, 1e-4)]
+    assert all(r.status == Status.DETACHED_AT_ONSET for r in reg)
+    t2, t3, t4 = (r.t_detach for r in reg)
+    ratio = (t3 - t4) / (t2 - t3)
+    assert 0.05 < ratio < 0.2
+    limit = t4 - (t3 - t4) * ratio / (1 - ratio)
+    assert abs(exact.t_detach - limit) < 0.1 * abs(t3 - t4)
+    # the default rtol against the tight solve: measured 5.5e-7 relative
+    assert default.t_detach == pytest.approx(exact.t_detach, rel=1e-5)
+
+
 @pytest.mark.parametrize("method", ["dopri5", "envelope"])
 def test_a_capped_toughness_detaches_abruptly_as_a_result(method):
     # X̃_b = 8 with v_C = 0.3: the vibration drives the crack past the fold of the capped

@@ -231,13 +231,19 @@ ABRUPT_RADIUS = 0.1
 def abrupt_detachment_note(ws: Workspace) -> str:
     """What a detachment at a finite radius under a law with a pole was (the opening crack's
     runaway at the pole, docs/models.md): the state's G/G_pole and s/(4ã²), s = ã² − δ̃,
-    which is ≥ 1 beyond the fold of the JKR curve at fixed δ̃ (∂G/∂ã ≤ 0)."""
+    which is ≥ 1 beyond the fold of the JKR curve at fixed δ̃ (∂G/∂ã ≤ 0); on a layer, whose
+    fold is elsewhere, ∂G/∂ã itself (and the layer's G)."""
     t = float(ws.work[K.W_T])
     x, _, a = ws.y[:3]
     xb = K.drive(t, ws.m)[0]
-    gap = a * a - (x + xb)
-    g = 3.0 * gap * gap / (8.0 * a)
-    note = f" (abrupt: a = {a:.4g}, s/(4a^2) = {gap / (4 * a * a):.3g}"
+    if ws.m[K.M_LAYER] == 0.0:
+        gap = a * a - (x + xb)
+        g = 3.0 * gap * gap / (8.0 * a)
+        note = f" (abrupt: a = {a:.4g}, s/(4a^2) = {gap / (4 * a * a):.3g}"
+    else:
+        contact = K.contact(a, x + xb, ws.m)
+        g = contact[1]
+        note = f" (abrupt: a = {a:.4g}, dG/da = {contact[5]:.3g}"
     pole = ws.m[K.M_MAX_TOUGH]
     return note + (f", G/G_pole = {g / pole:.6g})" if math.isfinite(pole) else f", G = {g:.4g})")
 

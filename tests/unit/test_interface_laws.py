@@ -490,6 +490,7 @@ p = DimensionlessParameters(k=0.0774, zeta=0.0317, v0=9.168e-4, alpha=0.531, pre
                             rate=-3.0)
 out = {}
 for name, params in (("truncated", replace(p, law="truncated", critical_speed=0.3)),
+                     ("capped", replace(p, law="truncated", critical_speed=0.1)),
                      ("bounded", replace(p, law="bounded", max_toughening=20.0)),
                      ("strength", replace(p, max_mean_stress=0.05))):
     for method in ("dopri5", "rosenbrock"):
@@ -509,6 +510,28 @@ def _twin(disable_jit):
                           env=env, timeout=600, check=False)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout)
+
+
+def test_the_capped_mode_agrees_between_the_explicit_and_the_implicit_method():
+    """The twin's "capped" scene (ṽ_C = 0.1: 259 switches of the mode in the run):
+    the Rosenbrock method (the capped mode's Jacobian in its stages) against dopri5, both
+    against a tight dopri5 solve (measured 1.3e-6 and 0.9e-6; the cap lowers the pull-off to
+    0.43 of Gent–Schultz's)."""
+    params = replace(STUDY, law="truncated", critical_speed=0.1, rate=-3.0)
+    protocol = Protocol(1.0, 3.0)
+    runs = {method: solve(params, protocol, SCENE, SolverOptions(method=method,
+                                                                 error_estimate=False))
+            for method in ("dopri5", "rosenbrock")}
+    tight = solve(params, protocol, SCENE, SolverOptions(method="dopri5", error_estimate=False,
+                                                         rtol=1e-10, atol=1e-13))
+    for result in (*runs.values(), tight):
+        assert result.status == Status.DETACHED, result.message
+    for result in runs.values():
+        assert result.pull_off == pytest.approx(tight.pull_off, rel=1e-5)
+    # ... and the cap matters there: ṽ_C → ∞ (Gent–Schultz) gives a far larger pull-off
+    free = solve(replace(params, critical_speed=1e12), protocol, SCENE,
+                 SolverOptions(method="dopri5", error_estimate=False))
+    assert tight.pull_off < 0.5 * free.pull_off
 
 
 @pytest.mark.slow

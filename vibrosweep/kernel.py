@@ -44,6 +44,16 @@ the moving average they are recorded, with the RMS of ã' over its window,
 sqrt((Q(t̃) − Q(t̃ − T̃))/T̃): at the end they are those at the pull-off. The approach to
 detachment after it, where ã' diverges as ã → 0, is left out by construction.
 
+The truncated law's cap
+-----------------------
+On the cap G = G_C the crack runs as fast as holding G there needs: a Filippov sliding mode,
+integrated as a mode of the run (free: the law's ã'(G); capped: the index-reduced constraint
+dG/dt̃ = −κ (G − G_C), :func:`capped_rate_gradient`), fixed within a step for all its stages
+and switched at step ends located to η = rtol (:func:`_cap_event`); on the cap the contact
+vanishes at the fold (:func:`_fold_time`). The period map (:func:`one_period`) has no capped
+mode and hands a period that reaches the cap over (OP_COLLAPSE). docs/models.md ("The
+truncated law's cap, exactly").
+
 Interface
 ---------
 :func:`advance` works in place on a workspace (see :func:`new_workspace` in
@@ -129,10 +139,11 @@ H_MIN_EXPLICIT = 1e-9
 H_MIN_IMPLICIT = 1e-14
 #: The truncated law's switches between its free and capped modes are located at step ends to
 #: η = CAP_EVENT_TOL × rtol, relative (G within G_C (1 ± η) entering the cap, −ã' within
-#: [ṽ_C (1 − η), ṽ_C) leaving it); a step that crosses farther is retried shorter (secant).
+#: [ṽ_C (1 − η), ṽ_C) leaving it); a step that crosses farther is retried shorter
+#: (:func:`_cap_event`). η = rtol: the step ends' own accuracy (at 0.01 rtol their noise made
+#: the location retry ~7 times per switch on the rig).
 CAP_EVENT_TOL = 1.0
-#: A retried step is shortened to at most this fraction of itself (the secant's estimate may
-#: lie closer to its end when the switch function is curved).
+#: A retried step is shortened to at most this fraction of itself (so that it shrinks).
 CAP_SECANT_MAX = 1.0 - 1e-9
 #: Rate κ τ of the capped mode's drift correction dG/dt̃ = −κ (G − G_C) (Baumgarte), in units
 #: of 1/τ, τ = min(T̃, 1): the drift (the steps' local error, and the location's η) decays

@@ -53,10 +53,12 @@ class SolverOptions:
         is missing (NaN, not flagged).
 
         ``"tail"`` (the default, a cheaper estimate): for a run the cycle-skipping method
-        ends in its resolved tail, only the tail is solved again, at rtol/10, from the node it
-        started at corrected by the macro-steps' propagated local error estimates;
-        ``pull_off_error`` is the pull-off's change (docs/methods-envelope.md, "A cheap error
-        estimate"). Where it is beyond max(100 rtol, 1e-4), the tail does not detach, or the
+        ends in its resolved tail, only the stretch of the tail that decides the pull-off is
+        solved again, at rtol/10: from a checkpoint before the fold (or the node the tail
+        started at, corrected by the macro-steps' propagated local error estimates) to where
+        the moving average has dropped; ``pull_off_error`` is the pull-off's change
+        (docs/methods-envelope.md, "A cheap error estimate" and "Speed, second round").
+        Either way no estimate is reported below 0.1 rtol |P|. Where it is beyond max(100 rtol, 1e-4), the tail does not detach, or the
         run is brute force (dopri5, rosenbrock, the envelope's fallback), the second solve is
         made as with true and refinement follows as there. (A value of this field rather
         than a field of its own: a new field would change the resolved [solver] table, and so

@@ -225,7 +225,8 @@ def solve_envelope(params: DimensionlessParameters, protocol: Protocol, vibratio
     if isinstance(result, _Subharmonic):
         # the response repeats every m periods, not every one: skip cycles of m periods
         note = (f"the response repeats every {result.multiple} periods (a subharmonic): "
-                f"cycles of {result.multiple} periods skipped")
+                f"cycles of {result.multiple} periods skipped, and the period numbers and "
+                f"counts below are of such cycles")
         run = _EnvelopeRun(params, protocol, vibration, options, history, wall0, deadline,
                            drop_gap if tail_record is not None else 0.0, result.multiple)
         run.notes.append(note)

@@ -62,6 +62,6 @@ def test_a_failed_fixed_point_search_says_why_and_keeps_the_last_residual():
     assert describe_failure(left) == ("failed: the period map left the contact's domain at "
                                       "Newton's iterate 2 (last residual 12.5 x tolerance)")
     first = FixedPoint("failed", None, None, math.nan, math.nan, K.OP_COLLAPSE, 1)
-    assert "nan" not in describe_failure(first) and "collapsed" in describe_failure(first)
+    assert "nan" not in describe_failure(first) and "handed over" in describe_failure(first)
     singular = FixedPoint("failed", None, None, math.nan, 3.0, K.OP_OK, 4)
     assert "singular" in describe_failure(singular)

@@ -178,7 +178,8 @@ def fixed_point(phi: PeriodMap, y_start, n: int, norm: StateNorm, tolerance: flo
 
 #: What a period-map code other than OP_OK means, for messages.
 PERIOD_MAP_CODES = {K.OP_LEFT_DOMAIN: "the period map left the contact's domain",
-                    K.OP_COLLAPSE: "the period map's step size collapsed",
+                    K.OP_COLLAPSE: ("the period map handed over to brute force (its explicit "
+                                    "step collapsed, or the truncated law's cap was reached)"),
                     K.OP_DETACHED: "the contact vanished within the period"}
 
 

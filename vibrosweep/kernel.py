@@ -319,12 +319,23 @@ def rhs(t, y, m, out, capped=0):
     out[2] = da
     out[3] = m[M_K] * (x - xk) + 4.0 / 3.0
     out[4] = a
-    if y.shape[0] == VARIATIONAL_SIZE and capped != 0:
-        # the capped mode's ã row depends on x̃' too
-        _da, j20, j21, j22, _dt = capped_rate_gradient(t, y, m)
+    if y.shape[0] == VARIATIONAL_SIZE:
+        # variational equations S' = J S for the 3×3 sensitivity S = ∂y(t)/∂y(t0), row-major;
+        # J as in :func:`jacobian`, whose zero entries are skipped here
         j10 = fc_dd / m[M_K] - 1.0
         j11 = -2.0 * m[M_ZETA]
         j12 = fc_da / m[M_K]
+        if capped != 0:  # the capped mode's ã row depends on x̃' too
+            _da, j20, j21, j22, _dt = capped_rate_gradient(t, y, m)
+        else:
+            dda_dg = interface_slope(g, m[M_V0], m[M_INV_ALPHA], m[M_LAW], m[M_CRIT_SPEED],
+                                     m[M_MAX_TOUGH])
+            j20 = dda_dg * g_dd
+            j21 = 0.0
+            if m[M_LAYER] == 0.0:  # as before the layer, to the last bit
+                j22 = dda_dg * 0.375 * (4.0 * s - s * s / (a * a))
+            else:
+                j22 = dda_dg * g_da
         for c in range(3):
             s0 = y[5 + c]
             s1 = y[8 + c]
@@ -332,26 +343,6 @@ def rhs(t, y, m, out, capped=0):
             out[5 + c] = s1
             out[8 + c] = j10 * s0 + j11 * s1 + j12 * s2
             out[11 + c] = j20 * s0 + j21 * s1 + j22 * s2
-    elif y.shape[0] == VARIATIONAL_SIZE:
-        # variational equations S' = J S for the 3×3 sensitivity S = ∂y(t)/∂y(t0), row-major;
-        # J as in :func:`jacobian`, whose zero entries are skipped here
-        dda_dg = interface_slope(g, m[M_V0], m[M_INV_ALPHA], m[M_LAW], m[M_CRIT_SPEED],
-                                 m[M_MAX_TOUGH])
-        j10 = fc_dd / m[M_K] - 1.0
-        j11 = -2.0 * m[M_ZETA]
-        j12 = fc_da / m[M_K]
-        j20 = dda_dg * g_dd
-        if m[M_LAYER] == 0.0:  # as before the layer, to the last bit
-            j22 = dda_dg * 0.375 * (4.0 * s - s * s / (a * a))
-        else:
-            j22 = dda_dg * g_da
-        for c in range(3):
-            s0 = y[5 + c]
-            s1 = y[8 + c]
-            s2 = y[11 + c]
-            out[5 + c] = s1
-            out[8 + c] = j10 * s0 + j11 * s1 + j12 * s2
-            out[11 + c] = j20 * s0 + j22 * s2
     return True
 
 

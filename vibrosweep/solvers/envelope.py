@@ -242,6 +242,23 @@ def solve_envelope(params: DimensionlessParameters, protocol: Protocol, vibratio
     return result
 
 
+def _multipliers(mono):
+    """(largest |μ|, largest |μ| of the ringing multipliers — complex, |Im μ| ≥ 1e-9, or
+    negative — or 0 without any, largest real μ or −1 without any) of the monodromy matrix:
+    numpy's eigenvalues, sorted out in Python scalars (three of them: cheaper than array
+    masks, same values)."""
+    top, ring = 0.0, 0.0
+    real = []
+    for mu in np.linalg.eigvals(mono).tolist():
+        size = abs(mu)
+        top = max(top, size)
+        if abs(mu.imag) >= 1e-9 or mu.real < 0:
+            ring = max(ring, size)
+        if abs(mu.imag) < 1e-9:
+            real.append(mu.real)
+    return top, ring, (max(real) if real else -1.0)
+
+
 def _unseen_speeds(before, speeds0, speeds1, periods, period):
     """Crack speeds over the ``periods`` periods of a macro-step (node n0 → n1) that no
     resolved period observes, added to those up to n0 (``before``; None: none): the maxima
@@ -297,6 +314,7 @@ class _EnvelopeRun:
         # the corrector's Newton: correctors made, the largest observed ‖dZ2‖/‖dZ1‖² and the
         # number of such observations (first_update_bound)
         self.correctors = 0
+        self.updates = np.empty(NEWTON_ITERATIONS)  # ‖dZ‖ of each update (corrector_newton)
         self.kappa = 0.0
         self.kappa_seen = 0
         self.norm = np.array([macro * options.rtol, macro * options.atol,
@@ -512,7 +530,8 @@ class _EnvelopeRun:
         phi = self.phi
         z = np.array(z, dtype=float)
         mono = np.empty((3, 3))
-        updates = np.full(NEWTON_ITERATIONS, np.nan)
+        updates = self.updates
+        updates.fill(np.nan)
         code, abar, fbar, evaluations = K.corrector_newton(
             z, known, w[-1], phi.time(n_new), phi.time(n_new + 1), phi.m, phi.opts,
             phi.stats, phi.steps, phi.y, mono, self.norm, NEWTON_ITERATIONS,
@@ -682,16 +701,15 @@ class _EnvelopeRun:
                         continue
                     break
                 continue
-            mu = np.linalg.eigvals(mono)
-            ringing = mu[(np.abs(mu.imag) >= 1e-9) | (mu.real < 0)]
-            if (ringing.size and np.abs(ringing).max() > MU_ABS_MAX) or np.abs(mu).max() >= 1:
+            mu_abs, ring_abs, mu_top = _multipliers(mono)
+            if ring_abs > MU_ABS_MAX or mu_abs >= 1:
                 # the corrector found an orbit that is (nearly) unstable: a step too long may
                 # have landed on another branch; if short steps find it too, the motion the
                 # sphere follows is not this period-1 orbit (period doubling, slow ringing)
                 self.macro_rejected += 1
                 if h <= 2.0 or len(smooth) < 2:
                     self.pending_stop = ("multiplier", f"orbit multiplier |mu| = "
-                                         f"{np.abs(mu).max():.3f} (limit {MU_ABS_MAX})", n0)
+                                         f"{mu_abs:.3f} (limit {MU_ABS_MAX})", n0)
                     break
                 h = max(h / 4.0, 2.0)
                 continue
@@ -702,7 +720,8 @@ class _EnvelopeRun:
             self.macro_steps += 1
             self.skipped_periods += n_new - n0 - 1
             self.skipped_at[n_new] = self.skipped_periods
-            speeds = self.phi.stats[[K.P_TBEYOND, K.P_VOPEN, K.P_VCLOSE]].copy()
+            stats = self.phi.stats
+            speeds = np.array((stats[K.P_TBEYOND], stats[K.P_VOPEN], stats[K.P_VCLOSE]))
             self.unseen_at[n_new] = _unseen_speeds(self.unseen_at.get(n0),
                                                    self.node_speeds.get(n0), speeds,
                                                    n_new - n0, self.T)
@@ -713,9 +732,7 @@ class _EnvelopeRun:
             K.propagate_error(mono, n_new - n0, e_old, local, e_new)
             self.node_error[n_new] = e_new
             self.envelope_rows.append((self.t(n_new) + 0.5 * self.T, abar, fbar))
-            mu_real = mu[np.abs(mu.imag) < 1e-9].real
-            mu_top = mu_real.max() if mu_real.size else -1.0
-            ring_last = float(np.abs(ringing).max()) if ringing.size else 0.0
+            ring_last = ring_abs
             if ring_last <= max(mu_top, 0.0):
                 ring_last = 0.0  # a real multiplier dominates: the stop may be the fold's
             if mu_first is None:

@@ -8,6 +8,13 @@ from pathlib import Path
 
 import pytest
 from hypothesis import settings
+from scenes import (
+    RIG_PARAMETERS,
+    RIG_PROTOCOL,
+    STUDY_PARAMETERS,
+    STUDY_PROTOCOL,
+    config_text,
+)
 
 settings.register_profile("vibrosweep", deadline=None, max_examples=100)
 settings.load_profile("vibrosweep")
@@ -22,15 +29,6 @@ def reference_cases():
     if not REFERENCE_CASES.exists():
         pytest.skip(f"{REFERENCE_CASES} not found (the shared folder sits beside the repository)")
     return {c["name"]: c for c in json.loads(REFERENCE_CASES.read_text())["cases"]}
-
-
-#: The study parameters of docs/model.md (dimensionless), unloading fast so runs are short.
-STUDY_PARAMETERS = {"units": "dimensionless", "k": 0.0774, "zeta": 0.0317, "v0": 9.168e-4,
-                    "alpha": 0.531, "preload": -6.547, "rate": -3.0}
-STUDY_PROTOCOL = {"vibration_on": 5.0, "unloading_start": 20.0}
-#: The reference rig through its preset, with the rig's 60 s vibration dwell.
-RIG_PARAMETERS = {"units": "physical", "preset": "reference_rig"}
-RIG_PROTOCOL = {"vibration_on_s": 0.0, "unloading_start_s": 60.0}
 
 
 @pytest.fixture
@@ -52,18 +50,6 @@ def rig_config():
         params = {k: v for k, v in {**RIG_PARAMETERS, **parameters}.items() if k not in grid}
         return {"parameters": params, "protocol": dict(RIG_PROTOCOL), "grid": dict(grid)}
     return make
-
-
-def config_text(data: dict) -> str:
-    """A config dict as TOML text (sections of scalars, lists and inline tables)."""
-    import json as _json
-
-    def value(v):
-        if isinstance(v, dict):
-            return "{ " + ", ".join(f"{k} = {value(x)}" for k, x in v.items()) + " }"
-        return _json.dumps(v)
-    return "".join(f"[{section}]\n" + "".join(f"{k} = {value(v)}\n" for k, v in table.items())
-                   + "\n" for section, table in data.items())
 
 
 @pytest.fixture
@@ -134,3 +120,24 @@ def assert_jacobian_matches_central_differences():
                                    atol=1e-6 * np.abs(fp[:3]).max())
         return jac
     return check
+
+
+@pytest.fixture
+def run_twin():
+    """A function (script, disable_jit, timeout=300) running a Python ``script`` in a fresh
+    interpreter, with numba's JIT on, or off (``NUMBA_DISABLE_JIT=1``: the kernel then runs
+    as the plain-Python twin the compiled code is compared with), and returning the JSON its
+    last line of stdout printed."""
+    import os
+    import subprocess
+    import sys
+
+    def run(script, disable_jit, timeout=300):
+        env = dict(os.environ)
+        if disable_jit:
+            env["NUMBA_DISABLE_JIT"] = "1"
+        proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                              env=env, timeout=timeout, check=False)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        return json.loads(proc.stdout)
+    return run

@@ -10,26 +10,12 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from scenes import study_toml
 
 from vibrosweep.cli import main
 
 ROOT = Path(__file__).resolve().parents[2]
-STUDY = """\
-[parameters]
-units = "dimensionless"
-k = 0.0774
-zeta = 0.0317
-v0 = 9.168e-4
-alpha = 0.531
-preload = -6.547
-rate = -1.0
-[protocol]
-vibration_on = 5.0
-unloading_start = 20.0
-[grid]
-amplitude = [0.0]
-frequency = [25.0]
-"""
+STUDY = study_toml({"amplitude": [0.0], "frequency": [25.0]})
 #: Four measured points (numbers near the model's with v0 = 2e-3; their values only feed χ²).
 MEASURED = """\
 # hand-written test data

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from scenes import study_toml
 
 import vibrosweep
 
@@ -30,23 +31,7 @@ unloading_start_s = 2.0
 amplitude_um = [60.0, 100.0, 160.0]
 frequency_Hz = [200.0, 300.0]
 """
-STUDY = """[parameters]
-units = "dimensionless"
-k = 0.0774
-zeta = 0.0317
-v0 = 9.168e-4
-alpha = 0.531
-preload = -6.547
-rate = -1.0
-
-[protocol]
-vibration_on = 5.0
-unloading_start = 20.0
-
-[grid]
-amplitude = [8.0]
-frequency = [16.62, 25.0]
-"""
+STUDY = study_toml({"amplitude": [8.0], "frequency": [16.62, 25.0]})
 
 
 def cli(*args, timeout=300):

@@ -6,27 +6,11 @@ import h5py
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from scenes import study_toml
 
 from vibrosweep.cli import main
 
-CONFIG = """
-[parameters]
-units = "dimensionless"
-k = 0.0774
-zeta = 0.0317
-v0 = 9.168e-4
-alpha = 0.531
-preload = -6.547
-rate = -1.0
-
-[protocol]
-vibration_on = 5.0
-unloading_start = 20.0
-
-[grid]
-amplitude = [0.0, 8.0]
-frequency = [6.0, 16.62]
-"""
+CONFIG = study_toml({"amplitude": [0.0, 8.0], "frequency": [6.0, 16.62]})
 
 
 def invoke(*args):

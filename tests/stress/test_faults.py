@@ -30,6 +30,7 @@ import h5py
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from scenes import study_toml
 
 from vibrosweep.cli import main
 from vibrosweep.status import Status
@@ -41,30 +42,9 @@ AMPLITUDES = [0.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]
 FREQUENCIES = [12.0, 20.0]
 TOTAL = len(AMPLITUDES) * len(FREQUENCIES)
 #: 16 points (15 runs) of 0.02-0.5 s: long enough to be hit mid-sweep, short enough to redo
-SWEEP = f"""\
-[parameters]
-units = "dimensionless"
-k = 0.0774
-zeta = 0.0317
-v0 = 9.168e-4
-alpha = 0.531
-preload = -6.547
-rate = -0.3
-
-[protocol]
-vibration_on = 5.0
-unloading_start = 20.0
-
-[grid]
-amplitude = {AMPLITUDES!r}
-frequency = {FREQUENCIES!r}
-
-[solver]
-method = "dopri5"
-
-[execution]
-small_run = "workers"  # workers even where the run would be cheaper in process: they are hit
-"""
+#: small_run = "workers": workers even where the run would be cheaper in process: they are hit
+SWEEP = study_toml({"amplitude": AMPLITUDES, "frequency": FREQUENCIES}, rate=-0.3,
+                   solver={"method": "dopri5"}, execution={"small_run": "workers"})
 #: Stored variables compared bit for bit with the uninterrupted run.
 COMPARED = ("pull_off", "t_detach", "abar_before_unload", "fbar_before_unload", "n_steps",
             "n_rejected", "pull_off_error", "status", "shared")

@@ -13,6 +13,8 @@ import pytest
 
 pytest.importorskip("adaptive")
 
+from scenes import study_toml
+
 from vibrosweep import adaptive_grid
 from vibrosweep.adaptive_grid import AdaptiveGrid, learner_value, make_learner, sample
 from vibrosweep.config import ConfigError, config_fingerprint, config_from_dict
@@ -297,21 +299,9 @@ def test_without_python_adaptive_the_run_is_exit_2_in_one_line_and_makes_no_file
 
     from vibrosweep.cli import main
     toml = tmp_path / "s.toml"
-    toml.write_text("""
-[parameters]
-units = "dimensionless"
-k = 0.0774
-zeta = 0.0317
-v0 = 9.168e-4
-alpha = 0.531
-preload = -6.547
-rate = -0.1
-[protocol]
-vibration_on = 50.0
-unloading_start = 100.0
-[grid]
-adaptive = { amplitude = [0.0, 10.0], frequency = [1.0, 30.0], points = 8 }
-""")
+    toml.write_text(study_toml(
+        {"adaptive": {"amplitude": [0.0, 10.0], "frequency": [1.0, 30.0], "points": 8}},
+        rate=-0.1, vibration_on=50.0, unloading_start=100.0))
     monkeypatch.setitem(sys.modules, "adaptive", None)  # import adaptive: ImportError
     monkeypatch.setitem(sys.modules, "adaptive.learner", None)
     out = tmp_path / "s.h5"

@@ -4,11 +4,7 @@ a speed against the same quantities computed in numpy from a raw history (every 
 ã' recomputed from the stored state with physics.gent_schultz_rate); the cycle-skipping method
 against a brute-force run of the same rig scene; the compiled kernel against its plain-Python
 twin; the [calibration] section of a config and its fingerprint."""
-import json
 import math
-import os
-import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -232,18 +228,8 @@ print(json.dumps(out))
 """
 
 
-def _twin(disable_jit):
-    env = dict(os.environ)
-    if disable_jit:
-        env["NUMBA_DISABLE_JIT"] = "1"
-    proc = subprocess.run([sys.executable, "-c", TWIN_SCRIPT], capture_output=True, text=True,
-                          env=env, timeout=300, check=False)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return json.loads(proc.stdout)
-
-
-def test_compiled_kernel_matches_its_plain_python_twin():
-    compiled, python = _twin(False), _twin(True)
+def test_compiled_kernel_matches_its_plain_python_twin(run_twin):
+    compiled, python = run_twin(TWIN_SCRIPT, False), run_twin(TWIN_SCRIPT, True)
     for name in ("vibrating", "still"):
         c, p = compiled[name], python[name]
         assert c[0] == p[0]  # the same steps

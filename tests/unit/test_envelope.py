@@ -1,12 +1,8 @@
 """The cycle-skipping method against independent values: the shared references, the brute-force
 method at the same tolerance, finite differences of the period map, and the true error for the
 error estimate."""
-import json
 from dataclasses import replace
 import math
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -246,16 +242,8 @@ print(json.dumps(out))
 """
 
 
-def test_period_map_kernel_matches_its_plain_python_twin():
-    runs = []
-    for disable in (False, True):
-        env = dict(os.environ)
-        if disable:
-            env["NUMBA_DISABLE_JIT"] = "1"
-        proc = subprocess.run([sys.executable, "-c", PERIOD_TWIN], capture_output=True,
-                              text=True, env=env, timeout=300)
-        assert proc.returncode == 0, proc.stderr[-2000:]
-        runs.append(np.array(json.loads(proc.stdout)))
+def test_period_map_kernel_matches_its_plain_python_twin(run_twin):
+    runs = [np.array(run_twin(PERIOD_TWIN, disable)) for disable in (False, True)]
     np.testing.assert_allclose(runs[0], runs[1], rtol=1e-12, atol=1e-14)
 
 

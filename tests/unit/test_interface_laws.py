@@ -4,17 +4,14 @@ law's pull-off, the truncated law's exact cap (its capped mode against the const
 holds, its Jacobian against differences, its pull-off against a tight solve and against the
 former regularisation's ε → 0 limit), the abrupt detachment, the strength criterion's
 crossing, the config keys and the compiled kernel against its plain-Python twin."""
-import json
 import math
-import os
-import subprocess
-import sys
 from dataclasses import replace
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from scenes import study_toml
 
 import vibrosweep
 from vibrosweep import kernel as K
@@ -502,14 +499,6 @@ print(json.dumps(out))
 """
 
 
-def _twin(disable_jit):
-    env = dict(os.environ)
-    if disable_jit:
-        env["NUMBA_DISABLE_JIT"] = "1"
-    proc = subprocess.run([sys.executable, "-c", TWIN_SCRIPT], capture_output=True, text=True,
-                          env=env, timeout=600, check=False)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return json.loads(proc.stdout)
 
 
 def test_the_capped_mode_agrees_between_the_explicit_and_the_implicit_method():
@@ -535,8 +524,9 @@ def test_the_capped_mode_agrees_between_the_explicit_and_the_implicit_method():
 
 
 @pytest.mark.slow
-def test_compiled_law_kernel_matches_its_plain_python_twin():
-    compiled, python = _twin(False), _twin(True)
+def test_compiled_law_kernel_matches_its_plain_python_twin(run_twin):
+    compiled = run_twin(TWIN_SCRIPT, False, timeout=600)
+    python = run_twin(TWIN_SCRIPT, True, timeout=600)
     assert compiled.keys() == python.keys()
     for name, c in compiled.items():
         p = python[name]
@@ -548,25 +538,8 @@ def test_compiled_law_kernel_matches_its_plain_python_twin():
 def test_the_notebook_call_takes_a_law_key(tmp_path):
     from vibrosweep import pull_off
     path = tmp_path / "run.toml"
-    path.write_text("""\
-[parameters]
-units = "dimensionless"
-k = 0.0774
-zeta = 0.0317
-v0 = 9.168e-4
-alpha = 0.531
-preload = -6.547
-rate = -1.0
-[protocol]
-vibration_on = 1.0
-unloading_start = 20.0
-[grid]
-amplitude = 4.0
-frequency = 16.62
-[interface]
-law = "truncated"
-critical_speed = 1.0
-""")
+    path.write_text(study_toml({"amplitude": 4.0, "frequency": 16.62}, vibration_on=1.0,
+                               interface={"law": "truncated", "critical_speed": 1.0}))
     point = pull_off(path, critical_speed=0.3)
     expected = solve(replace(STUDY, law="truncated", critical_speed=0.3), PROTOCOL, SCENE)
     assert point.status == Status.DETACHED and point.pull_off == expected.pull_off

@@ -1,10 +1,6 @@
 """The compiled kernel against its plain-Python counterparts: the right-hand side against
 physics.full_model_rhs, the Jacobian against finite differences, the integrator against scipy's
 DOP853 at tight tolerance and against itself run as plain Python (NUMBA_DISABLE_JIT=1)."""
-import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -153,19 +149,9 @@ print(json.dumps(out))
 """
 
 
-def _run_twin(disable_jit: bool):
-    env = dict(os.environ)
-    if disable_jit:
-        env["NUMBA_DISABLE_JIT"] = "1"
-    proc = subprocess.run([sys.executable, "-c", TWIN_SCRIPT], capture_output=True, text=True,
-                          env=env, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return json.loads(proc.stdout)
-
-
-def test_compiled_kernel_matches_its_plain_python_twin():
-    compiled = _run_twin(False)
-    python = _run_twin(True)
+def test_compiled_kernel_matches_its_plain_python_twin(run_twin):
+    compiled = run_twin(TWIN_SCRIPT, False)
+    python = run_twin(TWIN_SCRIPT, True)
     vibration = Vibration(0.5, 0.3)
     ref = window_reference(FIRST_PERIOD, FIRST_PROTOCOL, vibration, vibration.period)
     for method in ("first period dopri5", "first period envelope"):

@@ -5,9 +5,6 @@ model and finite differences; the compiled kernel against its NUMBA_DISABLE_JIT 
 config section's errors and fingerprint."""
 import json
 import math
-import os
-import subprocess
-import sys
 from dataclasses import replace
 
 import numpy as np
@@ -225,18 +222,8 @@ print(json.dumps(out))
 """
 
 
-def _run_twin(disable_jit: bool):
-    env = dict(os.environ)
-    if disable_jit:
-        env["NUMBA_DISABLE_JIT"] = "1"
-    proc = subprocess.run([sys.executable, "-c", TWIN_SCRIPT], capture_output=True, text=True,
-                          env=env, timeout=300, check=False)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return json.loads(proc.stdout)
-
-
-def test_compiled_kernel_on_a_layer_matches_its_plain_python_twin():
-    compiled, python = _run_twin(False), _run_twin(True)
+def test_compiled_kernel_on_a_layer_matches_its_plain_python_twin(run_twin):
+    compiled, python = run_twin(TWIN_SCRIPT, False), run_twin(TWIN_SCRIPT, True)
     for method in ("dopri5", "rosenbrock"):
         c, p = compiled[method], python[method]
         assert c["steps"] == p["steps"] and c["rejected"] == p["rejected"]

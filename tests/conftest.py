@@ -44,6 +44,16 @@ def study_config():
 
 
 @pytest.fixture
+def short_rig(rig_config):
+    """rig_config with a 2 s dwell instead of 60 s: (grid, **parameter overrides) -> dict."""
+    def make(grid, **parameters):
+        cfg = rig_config(grid, **parameters)
+        cfg["protocol"] = {"vibration_on_s": 0.0, "unloading_start_s": 2.0}
+        return cfg
+    return make
+
+
+@pytest.fixture
 def rig_config():
     """A function (grid, **parameter overrides) -> a physical config dict on the rig preset."""
     def make(grid, **parameters):

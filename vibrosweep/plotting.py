@@ -665,6 +665,27 @@ MAP_VARIABLES = {"enhancement": "pull-off enhancement",
                  "vibration_gain": "vibration gain: pull-off / pull-off without vibration"}
 
 
+def _preload_resonance_line(ax, result: ResultData, k: float, y, unit: str, handles) -> str:
+    """The contact resonance at the preload's JKR radius, f_nc(ã0) (companion model), as a
+    dashed line across a map whose frequency axis spans it (a legend handle is appended);
+    else the note saying where it lies (returned; "" when drawn or undefined: no finite
+    spring or preload, or a preload beyond the JKR pull-off)."""
+    from matplotlib.lines import Line2D
+
+    preload = result.attr("dimensionless_preload")
+    if not (math.isfinite(k) and math.isfinite(preload) and preload < JKR_PULL_OFF):
+        return ""
+    f0 = float(result.frequency_to_axis(companion.resonance_frequency(
+        companion.preload_radius(preload), k)))
+    if y.min() <= f0 <= y.max():
+        ax.axhline(f0, color="red", ls="--", lw=1.0)
+        handles.append(Line2D([], [], color="red", ls="--", lw=1.0,
+                              label=f"f_nc at the preload radius = {f0:.4g}{unit}"))
+        return ""
+    return (f"f_nc at the preload radius = {f0:.4g}{unit} "
+            f"({'below' if f0 < y.min() else 'above'} the map)")
+
+
 def enhancement_map(result: ResultData, variable: str = "enhancement"):
     """Enhancement F̄_po/(3/2) over amplitude × frequency: one cell per grid point, coloured on
     a log scale (and its value written in it on grids up to ANNOTATE_CELLS cells a side), with
@@ -757,17 +778,9 @@ def enhancement_map(result: ResultData, variable: str = "enhancement"):
                     else "not crossed along any amplitude")
             span = f"{lo_f:.4g}" if hi_f - lo_f < 1e-3 * hi_f else f"{lo_f:.4g}–{hi_f:.4g}"
             notes.append(f"f_nc(ā before unloading) = {span}{unit} ({side})")
-    preload = result.attr("dimensionless_preload")
-    if math.isfinite(k) and math.isfinite(preload) and preload < JKR_PULL_OFF:
-        f0 = float(result.frequency_to_axis(companion.resonance_frequency(
-            companion.preload_radius(preload), k)))
-        if y.min() <= f0 <= y.max():
-            ax.axhline(f0, color="red", ls="--", lw=1.0)
-            handles.append(Line2D([], [], color="red", ls="--", lw=1.0,
-                                  label=f"f_nc at the preload radius = {f0:.4g}{unit}"))
-        else:
-            notes.insert(0, f"f_nc at the preload radius = {f0:.4g}{unit} "
-                            f"({'below' if f0 < y.min() else 'above'} the map)")
+    note = _preload_resonance_line(ax, result, k, y, unit, handles)
+    if note:
+        notes.insert(0, note)
     note = "; ".join(notes)
     ax.scatter(np.repeat(x, y.size)[good.ravel()], np.tile(y, x.size)[good.ravel()], s=6,
                color="white", edgecolors="none", zorder=3)
@@ -875,17 +888,9 @@ def triangulated_map(result: ResultData, variable: str = "enhancement"):
                           linewidths=1.0, zorder=4)
             handles.append(Line2D([], [], color="red", lw=1.0,
                                   label="f = f_nc(ā before unloading), linear resonance"))
-    preload = result.attr("dimensionless_preload")
-    if math.isfinite(k) and math.isfinite(preload) and preload < JKR_PULL_OFF:
-        f0 = float(result.frequency_to_axis(companion.resonance_frequency(
-            companion.preload_radius(preload), k)))
-        if y.min() <= f0 <= y.max():
-            ax.axhline(f0, color="red", ls="--", lw=1.0)
-            handles.append(Line2D([], [], color="red", ls="--", lw=1.0,
-                                  label=f"f_nc at the preload radius = {f0:.4g}{unit}"))
-        else:
-            notes.append(f"f_nc at the preload radius = {f0:.4g}{unit} "
-                         f"({'below' if f0 < y.min() else 'above'} the map)")
+    note = _preload_resonance_line(ax, result, k, y, unit, handles)
+    if note:
+        notes.append(note)
     if (~good).any():
         ax.scatter(x[~good], y[~good], marker="x", color="0.3", s=30, zorder=3)
         handles.append(Line2D([], [], marker="x", color="0.3", ls="",

@@ -23,7 +23,6 @@ from vibrosweep.design import (
 )
 from vibrosweep.probes import ensemble_parameter_rows, evaluate_points
 
-RIG_SHORT = {"vibration_on_s": 0.0, "unloading_start_s": 2.0}
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
@@ -108,13 +107,6 @@ def test_the_maximum_of_a_parabola_and_the_local_maxima_of_the_scan():
     assert edge.flag == "at_bound" and edge.answer == 2.0
 
 
-@pytest.fixture
-def short_rig(rig_config):
-    def make(grid, **parameters):
-        cfg = rig_config(grid, **parameters)
-        cfg["protocol"] = dict(RIG_SHORT)
-        return cfg
-    return make
 
 
 def test_the_design_amplitude_run_again_gives_the_target_within_its_error(short_rig, tmp_path):

@@ -24,16 +24,8 @@ from vibrosweep.sensitivity import (
 )
 
 #: a short rig scene: 2 s of vibration before unloading
-RIG_SHORT = {"vibration_on_s": 0.0, "unloading_start_s": 2.0}
 
 
-@pytest.fixture
-def short_rig(rig_config):
-    def make(grid, **parameters):
-        cfg = rig_config(grid, **parameters)
-        cfg["protocol"] = dict(RIG_SHORT)
-        return cfg
-    return make
 
 
 def test_step_rule_is_the_cube_root_of_the_relative_error_within_its_bounds():

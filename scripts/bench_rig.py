@@ -6,7 +6,8 @@ Prints one table (what, tolerance, wall time, error vs reference):
 
 - one point of ``configs/reference_rig.toml`` (100 µm, 300 Hz, 60 s dwell) through
   ``vibrosweep.solvers.solve`` at the default settings, with and without the error estimate
-  (best and median of ``--repeats`` solves, the kernel compiled first). The reference is the
+  (best and median of ``--repeats`` solves, the kernel compiled first; with the best CPU
+  time, ``time.process_time``, which a loaded host disturbs less). The reference is the
   same scene at rtol 1e-9 (cycle skipping; its own estimate is printed with it);
 - the 21-point grid of that config through the CLI, ``vibrosweep run ... -j 2 -q`` as a
   subprocess, with and without the estimate (wall time of the whole command, best and median
@@ -56,15 +57,17 @@ def point_rows(repeats: int) -> list[tuple]:
              f"estimate {ref.pull_off_error:.1e}")]
     for estimate in ("tail", True, False):  # the default, the second solve, none
         options = replace(cfg.solver, error_estimate=estimate)
-        walls, result = [], None
+        walls, cpus, result = [], [], None
         for _ in range(repeats):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             result = solve(cfg.params, cfg.protocol, vib, options)
             walls.append(time.perf_counter() - t)
+            cpus.append(time.process_time() - c)
         label = {"tail": "tail (default)", True: "second solve", False: "off"}[estimate]
         rows.append((f"point, {result.method}, estimate {label}",
                      options.rtol, min(walls), statistics.median(walls), result.pull_off,
-                     f"err {(result.pull_off - ref.pull_off) / ref.pull_off:+.1e}"))
+                     f"err {(result.pull_off - ref.pull_off) / ref.pull_off:+.1e}, "
+                     f"CPU best {1e3 * min(cpus):.1f} ms"))
     rows.append(study_row(repeats))
     return rows
 
@@ -77,13 +80,15 @@ def study_row(repeats: int) -> tuple:
 
     params = DimensionlessParameters(k=0.0774, zeta=0.0317, v0=9.168e-4, alpha=0.531,
                                      preload=-6.547, rate=-0.1)
-    walls, result = [], None
+    walls, cpus, result = [], [], None
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         result = solve(params, Protocol(50.0, 100.0), Vibration(8.0, 16.62))
         walls.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
     return ("study scene (8, 16.62, r -0.1), defaults", 1e-6, min(walls),
-            statistics.median(walls), result.pull_off, f"estimate {result.pull_off_error:.1e}")
+            statistics.median(walls), result.pull_off,
+            f"estimate {result.pull_off_error:.1e}, CPU best {1e3 * min(cpus):.1f} ms")
 
 
 def _worker_start() -> float:

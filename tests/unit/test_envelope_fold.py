@@ -58,8 +58,7 @@ def test_compiled_corrector_matches_the_python_newton_iteration():
     updates = np.full(6, np.nan)
     code, abar, fbar, evaluations = K.corrector_newton(
         z, known, weight, phi.time(n), phi.time(n + 1), phi.m, phi.opts, phi.stats, phi.steps,
-        phi.y, mono, np.array([1e-4, 1e-7, STUDY_VIBRATION.amplitude,
-                               STUDY_VIBRATION.frequency]), 6, 0.0, updates)
+        phi.y, mono, norm.packed(), 6, 0.0, updates)
     assert ok_py and code == K.CN_CONVERGED
     assert evaluations == twin.evaluations
     np.testing.assert_allclose(z, z_py, rtol=1e-12)
@@ -70,7 +69,7 @@ def test_compiled_corrector_matches_the_python_newton_iteration():
 def test_compiled_state_norm_is_state_norm_to_the_bit():
     rng = np.random.default_rng(3)
     norm = StateNorm(1e-4, 1e-7, 8.0, 16.62)
-    packed = np.array([1e-4, 1e-7, 8.0, 16.62])
+    packed = norm.packed()
     for _ in range(50):
         v, ref = rng.normal(size=3) * 1e-3, rng.normal(size=3) * 10.0
         assert K.state_norm(v, ref, packed) == norm(v, ref)

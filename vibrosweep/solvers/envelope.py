@@ -317,8 +317,7 @@ class _EnvelopeRun:
         self.updates = np.empty(NEWTON_ITERATIONS)  # ‖dZ‖ of each update (corrector_newton)
         self.kappa = 0.0
         self.kappa_seen = 0
-        self.norm = np.array([macro * options.rtol, macro * options.atol,
-                              vibration.amplitude, vibration.frequency])  # the same, compiled
+        self.norm = self.scale.packed()  # the same norm, for the compiled corrector
         self.resolved_time = 0.0
         self.skipped_periods = 0.0
         self.macro_steps = 0

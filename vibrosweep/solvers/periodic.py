@@ -102,6 +102,11 @@ class StateNorm:
         self.rtol, self.atol = rtol, atol
         self.amplitude, self.frequency = amplitude, frequency
 
+    def packed(self) -> np.ndarray:
+        """(rtol, atol, X̃_b, f̃): the form the compiled :func:`vibrosweep.kernel.state_norm`
+        takes (layout ``kernel.N_*``)."""
+        return np.array([self.rtol, self.atol, self.amplitude, self.frequency])
+
     def __call__(self, vec, ref) -> float:
         # in Python floats, the operations of the NumPy form (s = atol + rtol · size per
         # component, sqrt(((q0² + q1²) + q2²) / 3)) in its order: the same bits, ~10x faster

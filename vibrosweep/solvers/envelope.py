@@ -190,13 +190,17 @@ _EYE = np.eye(3)
 
 
 def _lagrange_weights(nodes, x):
-    """Weights w_k with P(x) = Σ w_k y_k for the polynomial through (nodes_k, y_k)."""
-    w = np.ones(len(nodes))
+    """Weights w_k with P(x) = Σ w_k y_k for the polynomial through (nodes_k, y_k), as a list
+    of floats (Python scalars: for the two or three nodes of a macro-step cheaper than an
+    array, with the same products in the same order)."""
+    weights = []
     for k, nk in enumerate(nodes):
+        w = 1.0
         for j, nj in enumerate(nodes):
             if j != k:
-                w[k] *= (x - nj) / (nk - nj)
-    return w
+                w *= (x - nj) / (nk - nj)
+        weights.append(w)
+    return weights
 
 
 def solve_envelope(params: DimensionlessParameters, protocol: Protocol, vibration: Vibration,
@@ -525,7 +529,9 @@ class _EnvelopeRun:
 
         Returns (converged, Z, monodromy, mean ā, mean F̄_k) at the solution."""
         w = _lagrange_weights([n for n, _ in past] + [n_new], n_new + 1)
-        known = sum(wk * yk for wk, (_, yk) in zip(w[:-1], past))
+        known = w[0] * past[0][1]
+        for wk, (_, yk) in zip(w[1:-1], past[1:]):
+            known = known + wk * yk
         phi = self.phi
         z = np.array(z, dtype=float)
         mono = np.empty((3, 3))
@@ -668,7 +674,7 @@ class _EnvelopeRun:
             else:
                 past = smooth[-2:]
                 basis = smooth[-3:]
-                pred = (_lagrange_weights([n for n, _ in basis], n_new)
+                pred = (np.array(_lagrange_weights([n for n, _ in basis], n_new))
                         @ np.array([y for _, y in basis]))
             ok, z, mono, abar, fbar = self.corrector(past, n_new, pred.copy())
             err = 0.0

@@ -99,10 +99,13 @@ W_VOPEN, W_VCLOSE, W_RMS_PO, W_TBEYOND, W_TOBS = range(21, 26)
 #: time at which the strength criterion was met (NaN while it is not)
 W_TSTRENGTH = 27
 #: with opts[O_DROP_GAP] = g > 0: the last node times at which the moving average was within
-#: g |max|, g/10 |max| and g/100 |max| of its maximum so far (after each, every node is more
-#: than that below the maximum): the drop record of _record_moving_average
-W_TABOVE, W_TABOVE_10, W_TABOVE_100 = 28, 29, 30
-WORK_SIZE = 31
+#: g_k |max| of its maximum so far, g_k = g · DROP_TIER_RATIO^k for k = 0 … DROP_TIERS − 1 in
+#: work[W_TABOVE + k] (after each, every node is more than that below the maximum): the drop
+#: record of _record_moving_average, from g down to g/100 in steps of 10^(1/3)
+W_TABOVE = 28
+DROP_TIERS = 7
+DROP_TIER_RATIO = 10.0 ** (-1.0 / 3.0)
+WORK_SIZE = W_TABOVE + DROP_TIERS
 # ---- integer workspace layout ---------------------------------------------------------------
 (I_STEPS, I_REJECTED, I_RHS, I_STIFF, I_JAC, I_RING_N, I_RING_LO, I_HIST_N, I_RAW_N,
  I_RAW_STRIDE, I_RAW_COUNT, I_MODE, I_NREJ_ROW, I_FSAL_OK, I_NM, I_BLOCKS, I_FALLBACKS) = range(17)
@@ -761,12 +764,12 @@ def _record_moving_average(t1, y1, f1, a1, da1, m, opts, work, iwork, ring):
     if gap > 0.0:
         below = work[W_MAXM] - mf
         size = abs(work[W_MAXM])
-        if below <= gap * size:
-            work[W_TABOVE] = t1
-            if below <= 0.1 * gap * size:
-                work[W_TABOVE_10] = t1
-                if below <= 0.01 * gap * size:
-                    work[W_TABOVE_100] = t1
+        bound = gap * size
+        for k in range(DROP_TIERS):
+            if not below <= bound:
+                break
+            work[W_TABOVE + k] = t1
+            bound *= DROP_TIER_RATIO
     work[W_M2] = work[W_M1]
     work[W_TM2] = work[W_TM1]
     work[W_A2] = work[W_A1]
@@ -1547,3 +1550,4 @@ def propagate_error(mono, power, error, local, out):
             base[:, :] = tmp
     for i in range(3):
         out[i] = acc[i, 0] * error[0] + acc[i, 1] * error[1] + acc[i, 2] * error[2] + local[i]
+

@@ -137,7 +137,8 @@ def test_the_drop_record_does_not_change_the_estimate(rig_point):
                for t in record["t_above"])
     stopped = tail_error_estimate(params, protocol, vibration, options, record, math.inf)
     whole = tail_error_estimate(params, protocol, vibration, options,
-                                dict(record, t_above=[math.nan] * 3), math.inf)
+                                dict(record, t_above=[math.nan] * len(record["t_above"])),
+                                math.inf)
     assert stopped == whole
 
 

@@ -874,7 +874,7 @@ class _EnvelopeRun:
             # integration shortly before the fold, and the last time the moving average was
             # within drop_gap of its maximum
             ws.opts[K.O_DROP_GAP] = self.drop_gap
-            ws.work[K.W_TABOVE:K.W_TABOVE_100 + 1] = math.nan
+            ws.work[K.W_TABOVE:K.W_TABOVE + K.DROP_TIERS] = math.nan
             t_check = self.checkpoint_time(n_start, y_start) if redo == 0 else None
             snapshot = None
             status = None
@@ -898,9 +898,8 @@ class _EnvelopeRun:
                                        snapshot=snapshot, status=status,
                                        drop_gap=self.drop_gap,
                                        pull_off=float(ws.work[K.W_MAXM]),
-                                       t_above=[float(ws.work[K.W_TABOVE_100]),
-                                                float(ws.work[K.W_TABOVE_10]),
-                                                float(ws.work[K.W_TABOVE])],
+                                       t_above=[float(t) for t in ws.work[
+                                           K.W_TABOVE:K.W_TABOVE + K.DROP_TIERS][::-1]],
                                        t_detach=float(ws.work[K.W_TDET]))
                 if redo:
                     self.notes.append(f"tail restarted {redo}x from an earlier node")
@@ -966,7 +965,8 @@ def tail_error_estimate(params: DimensionlessParameters, protocol: Protocol,
 
     Where it ends: at detachment, or earlier by the first solve's drop record
     (``record["t_above"]``): the last times t_g its moving average was within g |P| of its
-    maximum P, for g = drop_gap/100, drop_gap/10, drop_gap. After t_g the first solve's moving
+    maximum P, for g from drop_gap/100 to drop_gap in steps of 10^(1/3)
+    (:data:`vibrosweep.kernel.DROP_TIERS`). After t_g the first solve's moving
     average stays more than g |P| below P up to detachment. The tighter solve runs to
     t_g + T̃ for the smallest g first; its maximum P' cannot lie later when the two solves'
     moving averages differ there by less than g |P| / 2, which is taken to hold when
@@ -989,9 +989,11 @@ def tail_error_estimate(params: DimensionlessParameters, protocol: Protocol,
     period = float(ws.period)
     stops = []  # (t_g + T̃, g) for the drop record's gaps, smallest first
     if record.get("status") == Status.DETACHED:
-        for factor, t_above in zip((0.01, 0.1, 1.0), record["t_above"]):
+        tiers = len(record["t_above"])
+        for k, t_above in enumerate(record["t_above"]):  # the smallest gap first
             if math.isfinite(t_above) and t_above + period < record["t_detach"]:
-                stops.append((t_above + period, factor * record["drop_gap"]))
+                gap = record["drop_gap"] * K.DROP_TIER_RATIO ** (tiers - 1 - k)
+                stops.append((t_above + period, gap))
     pull_off = record["pull_off"]
     status = None
     for t_stop, gap in stops:

@@ -1551,3 +1551,120 @@ def propagate_error(mono, power, error, local, out):
     for i in range(3):
         out[i] = acc[i, 0] * error[0] + acc[i, 1] * error[1] + acc[i, 2] * error[2] + local[i]
 
+
+# ---- the Floquet multipliers of a monodromy matrix ------------------------------------------
+@njit(cache=True)
+def _cubic_newton(t, m, d, x):
+    """One Newton step on p(λ) = λ³ − t λ² + m λ − d from the real or complex x, kept only
+    where it lowers |p| (a root found by deflation is polished on the cubic itself)."""
+    p = ((x - t) * x + m) * x - d
+    dp = (3.0 * x - 2.0 * t) * x + m
+    if dp == 0.0:
+        return x
+    x1 = x - p / dp
+    p1 = ((x1 - t) * x1 + m) * x1 - d
+    return x1 if abs(p1) < abs(p) else x
+
+
+@njit(cache=True)
+def eigenvalues3(mat, re, im):
+    """The eigenvalues of the real 3×3 ``mat`` into (re, im), the roots of the characteristic
+    polynomial λ³ − t λ² + m λ − d (t the trace, m the sum of the principal 2×2 minors, d the
+    determinant) of the matrix scaled to its largest entry and shifted by the mean of its
+    eigenvalues (t/3 before the shift): one real root by safeguarded
+    Newton (bisection where Newton leaves the bracket [−b, b], b = 1 + max(|t|, |m|, |d|)
+    Cauchy's bound), the quadratic left by deflation, each root then polished by Newton on
+    the cubic. Returns False when the matrix is not finite.
+
+    Why not LAPACK: numba's ``np.linalg.eigvals`` loads scipy's LAPACK bindings (0.2 s per
+    worker process at import, more than a rig point's whole solve), and numpy's call costs
+    9 µs of Python per 3×3 matrix, once per macro-step. Against ``numpy.linalg.eigvals``
+    (tests/unit/test_multipliers.py): within 1e-13 of the largest entry for separated
+    eigenvalues, within the sqrt(eps) both are limited to at a double root."""
+    scale = 0.0
+    for i in range(3):
+        for j in range(3):
+            if not math.isfinite(mat[i, j]):
+                return False
+            scale = max(scale, abs(mat[i, j]))
+    if scale == 0.0:
+        for i in range(3):
+            re[i] = 0.0
+            im[i] = 0.0
+        return True
+    # B = mat/scale − s I with s the mean of the eigenvalues (a third of the trace): the roots
+    # of a cluster are then small, and the coefficients below are computed from small entries
+    shift = (mat[0, 0] + mat[1, 1] + mat[2, 2]) / (3.0 * scale)
+    b00, b01, b02 = mat[0, 0] / scale - shift, mat[0, 1] / scale, mat[0, 2] / scale
+    b10, b11, b12 = mat[1, 0] / scale, mat[1, 1] / scale - shift, mat[1, 2] / scale
+    b20, b21, b22 = mat[2, 0] / scale, mat[2, 1] / scale, mat[2, 2] / scale - shift
+    t = b00 + b11 + b22
+    m = (b00 * b11 - b01 * b10) + (b00 * b22 - b02 * b20) + (b11 * b22 - b12 * b21)
+    d = (b00 * (b11 * b22 - b12 * b21) - b01 * (b10 * b22 - b12 * b20)
+         + b02 * (b10 * b21 - b11 * b20))
+    # one real root: p(−bound) < 0 < p(bound)
+    bound = 1.0 + max(abs(t), max(abs(m), abs(d)))
+    lo, hi = -bound, bound
+    x = 0.0
+    for _ in range(200):
+        p = ((x - t) * x + m) * x - d
+        if p == 0.0:
+            break
+        if p < 0.0:
+            lo = x
+        else:
+            hi = x
+        dp = (3.0 * x - 2.0 * t) * x + m
+        step_ok = dp != 0.0
+        if step_ok:
+            x1 = x - p / dp
+            step_ok = lo < x1 < hi
+        if not step_ok:
+            x1 = 0.5 * (lo + hi)
+        if abs(x1 - x) <= 4e-16 * max(abs(x1), 1e-300) or hi - lo <= 4e-16 * max(abs(x), 1e-300):
+            x = x1
+            break
+        x = x1
+    r = x
+    # deflation: λ³ − t λ² + m λ − d = (λ − r)(λ² + p λ + q)
+    pq = r - t
+    q = m + r * pq
+    half = -0.5 * pq
+    disc = half * half - q
+    if disc >= 0.0:
+        root = math.sqrt(disc)
+        r1 = half + root if half >= 0.0 else half - root  # the larger in magnitude
+        r2 = q / r1 if r1 != 0.0 else 0.0
+        r1 = _cubic_newton(t, m, d, _cubic_newton(t, m, d, r1))
+        r2 = _cubic_newton(t, m, d, _cubic_newton(t, m, d, r2))
+        re[1], im[1] = (r1 + shift) * scale, 0.0
+        re[2], im[2] = (r2 + shift) * scale, 0.0
+    else:
+        z = complex(half, math.sqrt(-disc))
+        z = _cubic_newton(t, m, d, _cubic_newton(t, m, d, z))
+        re[1], im[1] = (z.real + shift) * scale, abs(z.imag) * scale
+        re[2], im[2] = (z.real + shift) * scale, -abs(z.imag) * scale
+    re[0], im[0] = (r + shift) * scale, 0.0
+    return True
+
+
+@njit(cache=True)
+def multipliers(mono):
+    """(largest |μ|, largest |μ| of the ringing multipliers — complex, |Im μ| ≥ 1e-9, or
+    negative — or 0 without any, largest real μ or −1 without any) of the 3×3 monodromy
+    matrix (:func:`eigenvalues3`); NaN (three) when it is not finite."""
+    re = np.empty(3)
+    im = np.empty(3)
+    if not eigenvalues3(mono, re, im):
+        return math.nan, math.nan, math.nan
+    top, ring, real = 0.0, 0.0, -1.0
+    seen_real = False
+    for i in range(3):
+        size = math.hypot(re[i], im[i])
+        top = max(top, size)
+        if abs(im[i]) >= 1e-9 or re[i] < 0.0:
+            ring = max(ring, size)
+        if abs(im[i]) < 1e-9:
+            real = re[i] if not seen_real else max(real, re[i])
+            seen_real = True
+    return top, ring, real

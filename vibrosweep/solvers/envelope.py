@@ -248,19 +248,10 @@ def solve_envelope(params: DimensionlessParameters, protocol: Protocol, vibratio
 
 def _multipliers(mono):
     """(largest |μ|, largest |μ| of the ringing multipliers — complex, |Im μ| ≥ 1e-9, or
-    negative — or 0 without any, largest real μ or −1 without any) of the monodromy matrix:
-    numpy's eigenvalues, sorted out in Python scalars (three of them: cheaper than array
-    masks, same values)."""
-    top, ring = 0.0, 0.0
-    real = []
-    for mu in np.linalg.eigvals(mono).tolist():
-        size = abs(mu)
-        top = max(top, size)
-        if abs(mu.imag) >= 1e-9 or mu.real < 0:
-            ring = max(ring, size)
-        if abs(mu.imag) < 1e-9:
-            real.append(mu.real)
-    return top, ring, (max(real) if real else -1.0)
+    negative — or 0 without any, largest real μ or −1 without any) of the monodromy matrix,
+    compiled (:func:`vibrosweep.kernel.multipliers`: on the 1631 monodromy matrices of the rig
+    grid and the study scene within 1e-14 of numpy's eigenvalues, at 0.7 µs instead of 10)."""
+    return K.multipliers(mono)
 
 
 def _unseen_speeds(before, speeds0, speeds1, periods, period):

@@ -277,8 +277,11 @@ def result_from_workspace(ws: Workspace, status: Status, wall: float, method: st
     t = float(w[K.W_T])
     strength = math.isfinite(w[K.W_TSTRENGTH])
     # a strength-ended run: the crossing's time, not the step end after it
-    message = _MESSAGES[status].format(t=float(w[K.W_TSTRENGTH]) if strength else t,
-                                       state=np.array2string(ws.y[:3], precision=6))
+    template = _MESSAGES[status]
+    # the state is formatted only where the message shows it (array2string costs ~50 µs)
+    message = template.format(t=float(w[K.W_TSTRENGTH]) if strength else t,
+                              state=(np.array2string(ws.y[:3], precision=6)
+                                     if "{state" in template else ""))
     if strength and status == Status.DETACHED_AT_ONSET:
         message += " (by the strength criterion)"
     elif (status in (Status.DETACHED, Status.DETACHED_AT_ONSET) and ws.m[K.M_LAW] != 0.0

@@ -1526,6 +1526,49 @@ def corrector_newton(z, known, weight, t0, t1, m, opts, stats, steps, y, mono, n
 
 
 @njit(cache=True)
+def macro_corrector(pred, count, n_a, y_a, n_b, y_b, n_new, divisor, t0, t1, m, opts, stats,
+                    steps, y, mono, norm, iterations, first_update_bound, updates, z, local):
+    """One macro-step's corrector and its error, compiled
+    (:meth:`vibrosweep.solvers.envelope._EnvelopeRun.corrector`): the polynomial P through the
+    ``count`` (1 or 2) past nodes (n_a, y_a), (n_b, y_b) and (n_new, Z), its Lagrange weights
+    at n_new + 1 (the products of :func:`vibrosweep.solvers.envelope._lagrange_weights`, in
+    its order); Newton for Φ(Z) = P(n_new + 1) from the predictor ``pred``
+    (:func:`corrector_newton`, Z in ``z``); then the local error estimate
+    (Z − pred)/``divisor`` into ``local``, its :func:`state_norm` and the
+    :func:`multipliers` of the monodromy matrix (in ``mono``).
+
+    Returns (code, ā, F̄_k, evaluations, error, largest |μ|, ringing |μ|, largest real μ),
+    the last four NaN unless code is :data:`CN_CONVERGED`."""
+    known = np.empty(3)
+    x = n_new + 1.0
+    if count == 1:
+        w_a = 1.0 * ((x - n_new) / (n_a - n_new))
+        w_new = 1.0 * ((x - n_a) / (n_new - n_a))
+        for i in range(3):
+            known[i] = w_a * y_a[i]
+    else:
+        w_a = 1.0 * ((x - n_b) / (n_a - n_b)) * ((x - n_new) / (n_a - n_new))
+        w_b = 1.0 * ((x - n_a) / (n_b - n_a)) * ((x - n_new) / (n_b - n_new))
+        w_new = 1.0 * ((x - n_a) / (n_new - n_a)) * ((x - n_b) / (n_new - n_b))
+        for i in range(3):
+            known[i] = w_a * y_a[i] + w_b * y_b[i]
+    for i in range(3):
+        z[i] = pred[i]
+    code, abar, fbar, evaluations = corrector_newton(
+        z, known, w_new, t0, t1, m, opts, stats, steps, y, mono, norm, iterations,
+        first_update_bound, updates)
+    if code != CN_CONVERGED:
+        return code, abar, fbar, evaluations, math.nan, math.nan, math.nan, math.nan
+    diff = np.empty(3)
+    for i in range(3):
+        diff[i] = z[i] - pred[i]
+        local[i] = diff[i] / divisor
+    error = state_norm(diff, z, norm) / divisor
+    top, ring, real = multipliers(mono)
+    return code, abar, fbar, evaluations, error, top, ring, real
+
+
+@njit(cache=True)
 def propagate_error(mono, power, error, local, out):
     """out = mono^power · error + local (3×3 mono, power ≥ 0, by repeated squaring): a node's
     estimated state error carried over a macro-step of ``power`` periods, plus the step's own

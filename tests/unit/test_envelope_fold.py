@@ -66,6 +66,49 @@ def test_compiled_corrector_matches_the_python_newton_iteration():
     assert math.isfinite(abar) and math.isfinite(fbar)
 
 
+@pytest.mark.parametrize("past_nodes", [(30,), (22, 30)])
+def test_macro_corrector_is_the_corrector_its_error_and_multipliers(past_nodes):
+    """kernel.macro_corrector against its parts called one by one from Python (the envelope
+    method's former corrector: Lagrange weights, corrector_newton, the error norm, the
+    multipliers): the same Z, error, local error and multipliers, to the bit."""
+    from vibrosweep.solvers.envelope import _lagrange_weights
+
+    options = SolverOptions()
+    ws = Workspace(STUDY, STUDY_PROTOCOL, STUDY_VIBRATION, options, HistoryOptions())
+    past = []
+    for n in past_nodes:
+        run_kernel(ws, options, math.inf, STUDY_PROTOCOL.vibration_on + n * ws.period)
+        past.append((n, ws.y[:3].copy()))
+    n_new = past_nodes[-1] + 8
+    pred = past[-1][1] * (1.0 + 1e-5)
+    divisor = len(past) + 1
+    norm = StateNorm(3e-5, 3e-8, STUDY_VIBRATION.amplitude, STUDY_VIBRATION.frequency)
+
+    phi = PeriodMap(ws, options)
+    w = _lagrange_weights([n for n, _ in past] + [n_new], n_new + 1)
+    known = w[0] * past[0][1]
+    for wk, (_, yk) in zip(w[1:-1], past[1:]):
+        known = known + wk * yk
+    z_parts, mono_parts = pred.copy(), np.empty((3, 3))
+    code, abar, fbar, evaluations = K.corrector_newton(
+        z_parts, known, w[-1], phi.time(n_new), phi.time(n_new + 1), phi.m, phi.opts,
+        phi.stats, phi.steps, phi.y, mono_parts, norm.packed(), 6, 0.0, np.full(6, np.nan))
+    assert code == K.CN_CONVERGED
+
+    phi = PeriodMap(ws, options)
+    z, local, mono = np.empty(3), np.empty(3), np.empty((3, 3))
+    (n_a, y_a), (n_b, y_b) = past[0], past[-1]
+    out = K.macro_corrector(pred, len(past), n_a, y_a, n_b, y_b, n_new, divisor,
+                            phi.time(n_new), phi.time(n_new + 1), phi.m, phi.opts, phi.stats,
+                            phi.steps, phi.y, mono, norm.packed(), 6, 0.0,
+                            np.full(6, np.nan), z, local)
+    assert out[:4] == (code, abar, fbar, evaluations)
+    assert np.array_equal(z, z_parts) and np.array_equal(mono, mono_parts)
+    assert np.array_equal(local, (z_parts - pred) / divisor)
+    assert out[4] == norm(z_parts - pred, z_parts) / divisor
+    assert out[5:] == K.multipliers(mono_parts)
+
+
 def test_compiled_state_norm_is_state_norm_to_the_bit():
     rng = np.random.default_rng(3)
     norm = StateNorm(1e-4, 1e-7, 8.0, 16.62)

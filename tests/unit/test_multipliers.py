@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from vibrosweep import kernel as K
-from vibrosweep.solvers.envelope import _multipliers
 
 
 def _ours(mat):
@@ -101,7 +100,7 @@ def test_degenerate_and_invalid_matrices():
 
 
 def _numpy_multipliers(mono):
-    """The former NumPy form of envelope._multipliers: the reference for the compiled one."""
+    """The envelope method's former NumPy form of the multipliers: the compiled one's reference."""
     top, ring, real = 0.0, 0.0, []
     for mu in np.linalg.eigvals(mono).tolist():
         top = max(top, abs(mu))
@@ -129,7 +128,7 @@ def test_multipliers_sort_the_eigenvalues_out(values, expected):
     else:
         block = np.diag([a, b, c])
     mono = similarity @ block @ np.linalg.inv(similarity)
-    got = _multipliers(mono)
+    got = K.multipliers(mono)
     np.testing.assert_allclose(got, expected, atol=1e-12)
     np.testing.assert_allclose(got, _numpy_multipliers(mono), atol=1e-12)
 
@@ -153,7 +152,7 @@ def test_multipliers_of_the_period_map_match_numpy():
         assert run_kernel(ws, options, math.inf, phi.time(n)) is None
         code, _, mono, _, _ = phi(ws.y[:3].copy(), n)
         assert code == K.OP_OK
-        np.testing.assert_allclose(_multipliers(mono), _numpy_multipliers(mono), atol=1e-12)
+        np.testing.assert_allclose(K.multipliers(mono), _numpy_multipliers(mono), atol=1e-12)
         compared += 1
     assert compared == 20
 

@@ -246,14 +246,6 @@ def solve_envelope(params: DimensionlessParameters, protocol: Protocol, vibratio
     return result
 
 
-def _multipliers(mono):
-    """(largest |μ|, largest |μ| of the ringing multipliers — complex, |Im μ| ≥ 1e-9, or
-    negative — or 0 without any, largest real μ or −1 without any) of the monodromy matrix,
-    compiled (:func:`vibrosweep.kernel.multipliers`: on the 1631 monodromy matrices of the rig
-    grid and the study scene within 1e-14 of numpy's eigenvalues, at 0.7 µs instead of 10)."""
-    return K.multipliers(mono)
-
-
 def _unseen_speeds(before, speeds0, speeds1, periods, period):
     """Crack speeds over the ``periods`` periods of a macro-step (node n0 → n1) that no
     resolved period observes, added to those up to n0 (``before``; None: none): the maxima
@@ -513,33 +505,35 @@ class _EnvelopeRun:
                 return m
         return 0
 
-    def corrector(self, past, n_new, z):
-        """Newton for Z with Φ(Z) = P(n_new + 1), P through the ``past`` nodes and (n_new, Z)
-        (compiled: :func:`vibrosweep.kernel.corrector_newton`; the first evaluation chooses
-        the inner steps, the iterations replay them).
+    def corrector(self, past, n_new, pred, divisor):
+        """Newton for Z with Φ(Z) = P(n_new + 1), P through the ``past`` nodes (one or two)
+        and (n_new, Z), from the predictor ``pred``; the local error estimate
+        (Z − pred)/``divisor`` (compiled: :func:`vibrosweep.kernel.macro_corrector` around
+        :func:`vibrosweep.kernel.corrector_newton`; the first evaluation chooses the inner
+        steps, the iterations replay them).
 
-        Returns (converged, Z, monodromy, mean ā, mean F̄_k) at the solution."""
-        w = _lagrange_weights([n for n, _ in past] + [n_new], n_new + 1)
-        known = w[0] * past[0][1]
-        for wk, (_, yk) in zip(w[1:-1], past[1:]):
-            known = known + wk * yk
+        Returns (converged, Z, monodromy, mean ā, mean F̄_k, error in macro tolerances, local
+        error estimate, (largest |μ|, ringing |μ|, largest real μ) of
+        :func:`vibrosweep.kernel.multipliers`)."""
         phi = self.phi
-        z = np.array(z, dtype=float)
+        z = np.empty(3)
+        local = np.empty(3)
         mono = np.empty((3, 3))
         updates = self.updates
         updates.fill(np.nan)
-        code, abar, fbar, evaluations = K.corrector_newton(
-            z, known, w[-1], phi.time(n_new), phi.time(n_new + 1), phi.m, phi.opts,
-            phi.stats, phi.steps, phi.y, mono, self.norm, NEWTON_ITERATIONS,
-            self.first_update_bound(), updates)
+        (n_a, y_a), (n_b, y_b) = past[0], past[-1]
+        code, abar, fbar, evaluations, err, top, ring, real = K.macro_corrector(
+            pred, len(past), n_a, y_a, n_b, y_b, n_new, divisor, phi.time(n_new),
+            phi.time(n_new + 1), phi.m, phi.opts, phi.stats, phi.steps, phi.y, mono,
+            self.norm, NEWTON_ITERATIONS, self.first_update_bound(), updates, z, local)
         phi.evaluations += evaluations
         self.correctors += 1
         if code != K.CN_CONVERGED:
-            return False, z, None, None, None
+            return False, z, None, None, None, 0.0, None, None
         if updates[0] > 0.0 and updates[1] == updates[1]:  # two updates: κ = ‖dZ2‖/‖dZ1‖²
             self.kappa = max(self.kappa, updates[1] / updates[0] ** 2)
             self.kappa_seen += 1
-        return True, z, mono, abar, fbar
+        return True, z, mono, abar, fbar, err, local, (top, ring, real)
 
     def first_update_bound(self):
         """The ‖dZ‖ up to which the corrector may stop after its first update: Newton on the
@@ -667,17 +661,15 @@ class _EnvelopeRun:
                 basis = smooth[-3:]
                 pred = (np.array(_lagrange_weights([n for n, _ in basis], n_new))
                         @ np.array([y for _, y in basis]))
-            ok, z, mono, abar, fbar = self.corrector(past, n_new, pred.copy())
-            err = 0.0
-            test = "Newton of the corrector did not converge"
+            divisor = len(basis) if len(smooth) >= 2 else 2
+            ok, z, mono, abar, fbar, err, local, mults = self.corrector(past, n_new, pred,
+                                                                        divisor)
             if ok:
-                divisor = len(basis) if len(smooth) >= 2 else 2
-                local = (z - pred) / divisor
-                err = self.scale(z - pred, z) / divisor
                 # the start-up's first-order steps are held to the former macro tolerance
                 ok = err <= (self.startup_limit if len(smooth) < 2 else 1.0)
-                test = f"predictor-corrector error {err:.3g} x tolerance"
             if not ok:
+                test = (f"predictor-corrector error {err:.3g} x tolerance" if mono is not None
+                        else "Newton of the corrector did not converge")
                 self.macro_rejected += 1
                 if len(smooth) < 2:  # start-up: down to a 2-period step, then re-anchor
                     if h <= 2.0:
@@ -697,7 +689,7 @@ class _EnvelopeRun:
                         continue
                     break
                 continue
-            mu_abs, ring_abs, mu_top = _multipliers(mono)
+            mu_abs, ring_abs, mu_top = mults
             if ring_abs > MU_ABS_MAX or mu_abs >= 1:
                 # the corrector found an orbit that is (nearly) unstable: a step too long may
                 # have landed on another branch; if short steps find it too, the motion the

@@ -65,3 +65,52 @@ def test_a_failed_fixed_point_search_says_why_and_keeps_the_last_residual():
     assert "nan" not in describe_failure(first) and "handed over" in describe_failure(first)
     singular = FixedPoint("failed", None, None, math.nan, 3.0, K.OP_OK, 4)
     assert "singular" in describe_failure(singular)
+
+
+def _study_map(options, periods=30):
+    vibration = Vibration(8.0, 16.62)
+    ws = Workspace(STUDY, Protocol(0.0, 1e6), vibration, options, HistoryOptions())
+    assert run_kernel(ws, options, float("inf"), periods * vibration.period) is None
+    return ws, PeriodMap(ws, options)
+
+
+def test_a_period_map_retakes_the_previous_calls_steps_where_they_pass():
+    """The adaptive period map proposes the previous call's recorded steps: called again at
+    the same state it takes exactly the accepted steps of the first call (none rejected), so
+    its result is the first call's and the replay's, to the bit."""
+    ws, phi = _study_map(SolverOptions())
+    y0 = ws.y[:3].copy()
+    first = phi(y0, 30)
+    rejected, steps = phi.stats[K.P_REJECTED], phi.stats[K.P_STEPS]
+    replay = phi(y0, 30, replay=True)
+    again = phi(y0, 30)
+    assert phi.stats[K.P_REJECTED] == rejected
+    assert phi.stats[K.P_STEPS] == 3 * steps
+    for a, b, c in zip(first[1:], replay[1:], again[1:]):
+        assert np.array_equal(a, b) and np.array_equal(b, c)
+
+
+def test_proposed_steps_keep_the_period_map_within_its_tolerance():
+    """Period maps along 40 periods of the dwell, each proposing the last call's steps from
+    a state that has moved on (the transient decays as 0.85^n), against the same maps at
+    rtol 1e-11: the state within 1e-5 of its size (10 rtol), the monodromy matrix within
+    1e-4 (its entries are controlled against rtol max(|S|, 1)); and fewer steps rejected
+    than by maps that choose every step afresh."""
+    options = SolverOptions(rtol=1e-6, atol=1e-9)
+    ws, phi = _study_map(options, periods=5)
+    _, reference = _study_map(SolverOptions(rtol=1e-11, atol=1e-14), periods=5)
+    reference.opts[K.O_RTOL], reference.opts[K.O_ATOL] = 1e-11, 1e-14
+    fresh_rejected = 0
+    for n in range(5, 45):
+        if n > 5:
+            assert run_kernel(ws, options, float("inf"), phi.time(n)) is None
+        y = ws.y[:3].copy()
+        code, z, mono, _, _ = phi(y, n)
+        assert code == K.OP_OK
+        fresh = PeriodMap(ws, options)  # no record: every step chosen by error control
+        fresh(y, n)
+        fresh_rejected += fresh.stats[K.P_REJECTED]
+        _, z_ref, mono_ref, _, _ = reference(y, n)
+        assert np.max(np.abs(z - z_ref) / np.maximum(np.abs(z_ref), 1.0)) < 1e-5
+        assert np.max(np.abs(mono - mono_ref)) < 1e-4
+    assert phi.stats[K.P_REJECTED] < 0.5 * fresh_rejected

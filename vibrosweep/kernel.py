@@ -114,7 +114,12 @@ WORK_SIZE = W_TABOVE + DROP_TIERS
 I_CAPPED = 17
 #: the truncated law's switches made (either way) and steps retried shorter to locate one
 I_CAP_SWITCHES, I_CAP_RETRIES = 18, 19
-IWORK_SIZE = 20
+#: the step record (``steps`` of :func:`advance`): accepted steps written so far, and the
+#: record's entry the next step is looked up from (see :func:`_proposed_step`)
+I_STEP_N, I_STEP_NEXT = 20, 21
+IWORK_SIZE = 22
+#: entries (step start t̃, step size) of the step record: one period's accepted steps and more
+STEP_RECORD = 512
 # ring columns: t̃, ∫F̃_k, F̃_k, ∫ã, ã, ã', ∫ã'² dt̃, and the running crack-speed diagnostics
 # up to the node: max −ã', max ã', unloading time beyond the calibrated speed, unloading time
 R_T, R_IF, R_F, R_IA, R_A, R_DA, R_Q, R_VOPEN, R_VCLOSE, R_TBEYOND, R_TOBS = range(11)
@@ -1066,8 +1071,48 @@ def _history_room_needed(h, m, opts):
     return 1
 
 
+#: the error a step may expect by the steps a period earlier (_step_limit), in tolerances:
+#: the controller's own aim, its safety factor 0.9 to the fifth power
+PERIOD_STEP_ERROR = 0.9 ** 5
+
+
 @njit(cache=True)
-def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
+def _step_limit(t, h, period, steps, iwork):
+    """The step from t, ``h`` the controller's, shortened to what the steps accepted one
+    vibration period earlier over the same stretch of phase predict: a step k of size h_k
+    with error norm e_k then has error e_k (h/h_k)^5 now (order 5 over a motion that changes
+    little from one period to the next), so h ≤ h_k (PERIOD_STEP_ERROR/e_k)^(1/5) for each
+    step k a period ago that overlaps [t, t + h] (shifted by T̃) — or the step ends where a
+    later such step k began.
+
+    The controller alone, after the easy opening phase has let it grow the step up to 5x,
+    overshoots on entering the closing phase, where the error rises by orders of magnitude
+    within a step: on the rig's tail about 7 of 43 attempts a period were rejected. The step
+    record (``steps``: start t̃, size, error norm of each accepted step) keeps the period
+    before; the entry looked up moves forward with the steps (iwork[I_STEP_NEXT])."""
+    n = iwork[I_STEP_N]
+    size = steps.shape[0]
+    oldest = max(n - size, 0)
+    j = max(iwork[I_STEP_NEXT], oldest)
+    target = t - period
+    # the entry covering t − T̃: the last one starting at or before it
+    while j + 1 < n and steps[(j + 1) % size, 0] <= target:
+        j += 1
+    iwork[I_STEP_NEXT] = j
+    if j >= n or steps[j % size, 0] > target:
+        return h  # t − T̃ lies outside the record
+    while j < n and steps[j % size, 0] < target + h:
+        error = steps[j % size, 2]
+        if error > 0.0:
+            longest = steps[j % size, 1] * (PERIOD_STEP_ERROR / error) ** 0.2
+            # a step k that starts later may also be reached, not entered: end where it began
+            h = min(h, max(longest, steps[j % size, 0] - target))
+        j += 1
+    return h
+
+
+@njit(cache=True)
+def advance(y, k, m, opts, work, iwork, ring, hist, steps_record, max_steps):
     """Integrate the full model in place for at most ``max_steps`` steps.
 
     Parameters
@@ -1079,6 +1124,10 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
     work, iwork         float and integer workspace (see W_*, I_*)
     ring : float64[n, RING_COLS]  moving-average node buffer (columns R_*)
     hist : float64[n, cols]  history buffer
+    steps_record : float64[STEP_RECORD, 3]  the accepted steps (start t̃, size, error
+                        norm), a ring (iwork[I_STEP_N] written): an explicit step after an
+                        accepted one is no longer than the steps of a period earlier over the
+                        same phase predict (:func:`_step_limit`)
 
     Returns a reason code R_*.
     """
@@ -1096,6 +1145,11 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
     # the truncated law's exact cap: its mode switches at located step ends (_cap_event)
     law_cap = m[M_LAW] == 1.0
     eta = CAP_EVENT_TOL * rtol
+    period = m[M_PERIOD]
+    # steps limited by the errors of the steps a period earlier (_step_limit), in vibrating
+    # runs of the explicit method outside the truncated law's located switches
+    propose = (period > 0.0 and math.isfinite(period) and not law_cap
+               and opts[O_IMPLICIT_ONLY] == 0.0)
     if iwork[I_FSAL_OK] == 0:
         if law_cap:
             iwork[I_CAPPED] = _cap_mode_at(t, y, m, eta)
@@ -1113,6 +1167,9 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
         t_next = m[M_TU] if t < m[M_TU] else m[M_TEND]
         if work[W_TSTOP] < t_next:
             t_next = work[W_TSTOP]
+        if (propose and iwork[I_NREJ_ROW] == 0 and iwork[I_MODE] == 0
+                and t >= m[M_TON] + period):
+            h = _step_limit(t, h, period, steps_record, iwork)
         last = False
         if t + h >= t_next - 1e-12 * max(1.0, abs(t_next)):
             h = t_next - t
@@ -1229,6 +1286,11 @@ def advance(y, k, m, opts, work, iwork, ring, hist, max_steps):
         t = t1
         steps += 1
         iwork[I_STEPS] += 1
+        written = iwork[I_STEP_N] % steps_record.shape[0]
+        steps_record[written, 0] = t0
+        steps_record[written, 1] = t1 - t0
+        steps_record[written, 2] = en
+        iwork[I_STEP_N] += 1
         if switch == CAP_SWITCH:
             # the other mode's vector field at the step end (entering the cap, ã' jumps)
             iwork[I_CAPPED] = 1 - capped

@@ -260,3 +260,57 @@ def test_at_vanishing_amplitude_the_pull_off_is_the_window_average_without_vibra
     assert res.fbar_before_unload == pytest.approx(f0, rel=1e-9)  # a constant signal: F_c0
     assert res.abar_before_unload == pytest.approx(ph.initial_state(FIRST_PERIOD).radius,
                                                    rel=1e-9)
+
+
+# ---- steps limited by the period before ---------------------------------------------------
+def _record(entries):
+    steps = np.zeros((K.STEP_RECORD, 3))
+    for i, entry in enumerate(entries):
+        steps[i] = entry
+    iwork = np.zeros(K.IWORK_SIZE, dtype=np.int64)
+    iwork[K.I_STEP_N] = len(entries)
+    return steps, iwork
+
+
+def test_the_step_is_limited_by_the_errors_of_the_period_before():
+    """A step from t is no longer than each step k a period earlier overlapping [t, t + h]
+    (shifted by T) predicts for the error PERIOD_STEP_ERROR, h_k (0.8/e_k)^(1/5), or ends
+    where a later such step began; steps a period ago outside the window, and a t − T
+    before the record, do not limit it."""
+    period = 1.0
+    # a period ago: an easy step, then a hard one (error 0.9 at 0.01), then an easy one
+    steps, iwork = _record([(0.0, 0.5, 0.1), (0.5, 0.01, 0.9), (0.51, 0.2, 0.01),
+                            (0.71, 0.29, 0.5)])
+    # from 0.45: to the hard step's start (0.05), not into it
+    assert K._step_limit(period + 0.45, 0.2, period, steps, iwork) == pytest.approx(0.05)
+    # from its start: the hard step's own prediction
+    assert K._step_limit(period + 0.5, 0.2, period, steps, iwork) == pytest.approx(
+        0.01 * (K.PERIOD_STEP_ERROR / 0.9) ** 0.2, rel=1e-12)
+    # a window ending before the hard step: the easy covering step's own limit only
+    steps, iwork = _record([(0.0, 0.5, 0.1), (0.5, 0.01, 0.9)])
+    assert K._step_limit(period + 0.1, 0.3, period, steps, iwork) == 0.3
+    # a long guess: the easy step's prediction (0.76) would enter the hard one: end at 0.5
+    assert K._step_limit(period + 0.1, 5.0, period, steps, iwork) == pytest.approx(0.4)
+    steps, iwork = _record([(0.0, 0.5, 0.1), (0.5, 0.5, 0.1)])
+    assert K._step_limit(period + 0.1, 5.0, period, steps, iwork) == pytest.approx(
+        0.5 * (K.PERIOD_STEP_ERROR / 0.1) ** 0.2, rel=1e-12)
+    # t − T before the record's first entry: the controller's step stands
+    steps, iwork = _record([(0.3, 0.5, 0.9), (0.8, 0.5, 0.9)])
+    assert K._step_limit(period + 0.1, 0.7, period, steps, iwork) == 0.7
+
+
+def test_the_brute_force_tail_rejects_few_steps():
+    """The study scene's whole run by brute force (dopri5): with steps limited by the
+    period before, under 3 % of the steps are rejected (the controller alone: 18 %, each
+    period on entering the closing phase), at the same accuracy against rtol 1e-11 (within
+    2 rtol, measured 3.5e-6 at rtol 1e-6)."""
+    from vibrosweep.solvers import solve
+    params = DimensionlessParameters(k=0.0774, zeta=0.0317, v0=9.168e-4, alpha=0.531,
+                                     preload=-6.547, rate=-1.0)
+    protocol, vibration = Protocol(5.0, 20.0), Vibration(8.0, 16.62)
+    result = solve(params, protocol, vibration,
+                   SolverOptions(method="dopri5", rtol=1e-6, error_estimate=False))
+    reference = solve(params, protocol, vibration, SolverOptions(
+        method="dopri5", rtol=1e-11, atol=1e-14, error_estimate=False))
+    assert result.n_rejected < 0.03 * result.n_steps
+    assert abs(result.pull_off - reference.pull_off) < 1e-5 * reference.pull_off

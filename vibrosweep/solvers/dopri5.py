@@ -97,6 +97,7 @@ class Workspace:
         self.iwork = np.zeros(K.IWORK_SIZE, dtype=np.int64)
         self.iwork[K.I_RAW_STRIDE] = history.raw_stride
         self.ring = np.empty((1024, K.RING_COLS))
+        self.steps = np.empty((K.STEP_RECORD, 3))  # the kernel's record of accepted steps
         if vibrating:
             # rest node one period before onset (see the class docstring); the integrals are 0
             # at t0, so ∫_{t0−T̃}^{t0} F̃_k dt̃ = F̃_c0 T̃ puts the node at −F̃_c0 T̃; at rest
@@ -146,6 +147,8 @@ class Workspace:
         self.work[K.W_TSTRENGTH] = math.nan
         self.iwork[K.I_MODE] = 0
         self.iwork[K.I_NREJ_ROW] = 0
+        self.iwork[K.I_STEP_N] = 0  # the steps before the jump are of another state
+        self.iwork[K.I_STEP_NEXT] = 0
         xk = self.m[K.M_XK0] + self.m[K.M_RATE] * max(t - self.m[K.M_TU], 0.0)
         f = np.empty(5)
         da = f[2] if K.rhs(t, self.y, self.m, f) else 0.0
@@ -174,6 +177,9 @@ class Workspace:
         self.iwork[K.I_HIST_N] = 0
         self.iwork[K.I_RAW_N] = 0
         self.iwork[K.I_RAW_COUNT] = 0
+        # the snapshot's steps were accepted at its own tolerances: not proposed at these
+        self.iwork[K.I_STEP_N] = 0
+        self.iwork[K.I_STEP_NEXT] = 0
         while self.ring.shape[0] < ring.shape[0] + 1:
             self.grow_ring()
         self.ring[:ring.shape[0]] = ring
@@ -211,7 +217,8 @@ def run_kernel(ws: Workspace, options: SolverOptions, deadline: float,
         budget = min(CHUNK_STEPS, options.max_steps - int(ws.iwork[K.I_STEPS]))
         if budget <= 0:
             return Status.STEP_LIMIT
-        code = K.advance(ws.y, ws.k, ws.m, ws.opts, ws.work, ws.iwork, ws.ring, ws.hist, budget)
+        code = K.advance(ws.y, ws.k, ws.m, ws.opts, ws.work, ws.iwork, ws.ring, ws.hist,
+                         ws.steps, budget)
         if code == K.R_REACHED:
             return None
         if code == K.R_DETACHED:

@@ -242,6 +242,9 @@ from vibrosweep.parameters import DimensionlessParameters, Protocol, Vibration
 from vibrosweep.solvers import SolverOptions, solve
 # the explicit step "collapses" as soon as it falls below this fraction of a period
 K.H_MIN_EXPLICIT = float(sys.argv[1])
+# the step-size controller alone (no limit by the period before, kernel._step_limit): its
+# rejection on entering each closing phase is where the collapse is detected
+K.PERIOD_STEP_ERROR = float("inf")
 params = DimensionlessParameters(**json.loads(sys.argv[2]))
 r = solve(params, Protocol(0.0, 1.0), Vibration(8.0, 16.62),
           SolverOptions(method="dopri5", error_estimate=False))
@@ -254,8 +257,9 @@ def test_when_the_explicit_step_collapses_mid_run_the_rosenbrock_fallback_carrie
     """No natural scene makes the explicit step collapse (see above), so the collapse is
     forced: in the pure-Python twin of the kernel (NUMBA_DISABLE_JIT=1) the collapse threshold
     H_MIN_EXPLICIT is raised from 1e-9 to 3e-3 periods, which every closing phase of the cycle
-    crosses. The run must switch to Rosenbrock and back many times and still detach with the
-    compiled, fallback-free pull-off."""
+    crosses, and the steps are not limited by the period before (a collapse is detected at a
+    rejection, which that limit makes rare). The run must switch to Rosenbrock and back many
+    times and still detach with the compiled, fallback-free pull-off."""
     params = {**STUDY, "rate": -3.0}
     reference = solve(DimensionlessParameters(**params), Protocol(0.0, 1.0),
                       Vibration(8.0, 16.62), SolverOptions(method="dopri5", error_estimate=False))

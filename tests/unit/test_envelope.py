@@ -102,15 +102,16 @@ def test_tail_estimate_is_within_a_factor_ten_of_the_true_error(reference_cases,
 
 
 def test_tail_estimate_beyond_the_bound_is_refined_with_full_solves():
-    """The reference rig's 20 µm / 300 Hz point at the defaults: its first solve is off by
-    1.9e-4 (the tolerance's error: brute force at rtol 1e-6 gives the same pull-off), so its
-    tail estimate is beyond max(100 rtol, 1e-4) P: the second solve at rtol/10 is made, and
-    decides as with error_estimate = true (here: refined to rtol 1e-9)."""
+    """The reference rig's 20 µm / 400 Hz point at the defaults: its first solve is off by
+    1.8e-4 (the tolerance's error; the 300 Hz point, off by 1.9e-4 before the steps were
+    limited by the period before, is now off by 1.8e-6), so its tail estimate (5.8e-4) is
+    beyond max(100 rtol, 1e-4) P: the second solve at rtol/10 is made, and decides as with
+    error_estimate = true (here: refined to rtol 1e-9)."""
     from pathlib import Path
 
     from vibrosweep.config import load_config
     cfg = load_config(Path(__file__).resolve().parents[2] / "configs" / "reference_rig.toml",
-                      ["grid.amplitude_um=[20.0]", "grid.frequency_Hz=[300.0]"])
+                      ["grid.amplitude_um=[20.0]", "grid.frequency_Hz=[400.0]"])
     params, protocol = cfg.params, cfg.protocol
     vibration = Vibration(cfg.amplitudes[0], cfg.frequencies[0])
     options = replace(cfg.solver, method="envelope", error_estimate=True)

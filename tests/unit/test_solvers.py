@@ -34,13 +34,21 @@ def test_a_smooth_scene_is_refined_not_flagged(scene):
     """Before: off by 1.4e-4 ... 7.8e-4 and flagged ill_conditioned at default settings. The
     solves at rtol 1e-6 and 1e-7 disagree beyond 1e-4; those at 1e-8 and 1e-9 agree with the
     one before, and the one at 1e-9 is reported. Its error estimate is the 1e-8/1e-9
-    difference, an upper estimate of its error."""
+    difference, an upper estimate of its error. Since the steps are limited by the period
+    before (kernel._step_limit) the "300, fast unloading" scene's first solve is within the
+    bound (3.8e-5 off, its estimate 4.0e-5): it is reported unrefined, and then its estimate
+    must be its true error to a factor 2, within the bound."""
     changes, vibration, converged, method = SMOOTH_SCENES[scene]
     res = solve(_params(changes), PROTOCOL, vibration)
     assert res.status == Status.DETACHED and res.method == method
-    assert not res.ill_conditioned and res.n_escalations == 2, res.message
-    assert res.pull_off == pytest.approx(converged, rel=2e-6)
+    assert not res.ill_conditioned, res.message
     true_error = abs(res.pull_off - converged)
+    if res.n_escalations == 0:
+        assert "refined:" not in res.message
+        assert true_error <= res.pull_off_error <= min(2 * true_error, 1e-4 * converged)
+        return
+    assert res.n_escalations == 2, res.message
+    assert res.pull_off == pytest.approx(converged, rel=2e-6)
     assert true_error <= res.pull_off_error <= 1e-4 * converged
     assert "refined:" in res.message and "reported from the solve at rtol 1e-09" in res.message
 

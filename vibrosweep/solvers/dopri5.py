@@ -159,27 +159,27 @@ class Workspace:
 
     def snapshot(self) -> tuple:
         """Copies of the integrator's whole state (state, stages, work arrays, the ring's
-        nodes): what :meth:`restore` needs to continue this run from here in another
+        nodes, the record of accepted steps): what :meth:`restore` needs to continue this run from here in another
         workspace of the same model (e.g. at tighter tolerances). Histories are not kept."""
         n = int(self.iwork[K.I_RING_N])
         return (self.y.copy(), self.k.copy(), self.work.copy(), self.iwork.copy(),
-                self.ring[:n].copy())
+                self.ring[:n].copy(), self.steps.copy())
 
     def restore(self, snapshot: tuple) -> None:
         """Continue from a :meth:`snapshot` of a workspace of the same model; this
         workspace's tolerances and history options stay its own (no history is recorded
-        from the snapshot's past)."""
-        y, k, work, iwork, ring = snapshot
+        from the snapshot's past). The record of accepted steps carries over: its error norms
+        are of the snapshot's tolerances, so at tighter ones it limits the first period's
+        steps less than it would (``kernel._step_limit``), never more."""
+        y, k, work, iwork, ring, steps = snapshot
         self.y[:] = y
+        self.steps[:] = steps
         self.k[:] = k
         self.work[:] = work
         self.iwork[:] = iwork
         self.iwork[K.I_HIST_N] = 0
         self.iwork[K.I_RAW_N] = 0
         self.iwork[K.I_RAW_COUNT] = 0
-        # the snapshot's steps were accepted at its own tolerances: not proposed at these
-        self.iwork[K.I_STEP_N] = 0
-        self.iwork[K.I_STEP_NEXT] = 0
         while self.ring.shape[0] < ring.shape[0] + 1:
             self.grow_ring()
         self.ring[:ring.shape[0]] = ring

@@ -3,7 +3,8 @@ second solve at rtol/10) vs "tail".
 
 For each scene and rtol (atol = 1e-3 rtol), the cycle-skipping method ("envelope") is timed
 without the estimate (one solve), and each estimate's own solves alone: the second solve at
-rtol/10; the tail at rtol/10 from its corrected start node (plus the second solve where the
+rtol/10; the tail at rtol/10 from its checkpoint or corrected start node, to where the drop
+record lets it stop, as ``solve`` makes it (plus the second solve where the
 tail estimate falls back to full solves); refinement solves (issue 16) counted at the second
 solve's cost. Ratio = estimate s / solve s, best of ``--repeat`` runs each (more, up to 20,
 for runs of a few ms). Its quality is
@@ -50,7 +51,8 @@ sys.path.insert(0, str(REPO / "scripts"))
 import bench_work_precision as bwp
 
 from vibrosweep.parameters import DimensionlessParameters, Protocol, Vibration
-from vibrosweep.solvers import HistoryOptions, SolverOptions, contact_resonance, solve
+from vibrosweep.solvers import (HistoryOptions, SolverOptions, contact_resonance, solve,
+                                tail_drop_gap)
 from vibrosweep.solvers.envelope import solve_envelope, tail_error_estimate
 from vibrosweep.status import Status
 
@@ -181,8 +183,9 @@ def main(argv=None):
             # wall times is not): the second solve at rtol/10, or the tail from its node
             w0, r0 = best(lambda: solve(p, pr, vb, opts(rtol, False)), a.repeat)
             w_second, _ = best(lambda: solve(p, pr, vb, opts(rtol / 10, False)), a.repeat)
-            record = {}
-            solve_envelope(p, pr, vb, opts(rtol, False), HistoryOptions(), tail_record=record)
+            record = {}  # as solve() makes it: with the checkpoint and the drop record
+            solve_envelope(p, pr, vb, opts(rtol, False), HistoryOptions(), tail_record=record,
+                           drop_gap=tail_drop_gap(rtol))
             w_tail = (best(lambda: tail_error_estimate(p, pr, vb, opts(rtol, False), record,
                                                        math.inf), a.repeat)[0]
                       if record else math.nan)

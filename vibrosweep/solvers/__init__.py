@@ -113,6 +113,13 @@ ESCALATION_MIN_RTOL = 1e-12
 ESTIMATE_FLOOR = 0.1
 
 
+def tail_drop_gap(rtol: float) -> float:
+    """The relative gap of the tail's drop record for a solve at ``rtol``: ten times the bound
+    max(100 rtol, :data:`ILL_CONDITIONED_FLOOR`) beyond which the tail estimate is refused
+    (:func:`~vibrosweep.solvers.envelope.tail_error_estimate`)."""
+    return 10 * max(100 * rtol, ILL_CONDITIONED_FLOOR)
+
+
 def _estimate(difference: float, rtol: float, pull_off: float) -> float:
     """The reported ``pull_off_error``: the difference of two solves, not below
     :data:`ESTIMATE_FLOOR` rtol |P|."""
@@ -173,10 +180,8 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
     cheap = options.error_estimate == "tail"
     record: dict = {}
     if cheap and method is solve_envelope:
-        # the drop record's gap: ten times the bound beyond which the estimate is refused
         result = method(params, protocol, vibration, options, history, deadline=deadline,
-                        tail_record=record,
-                        drop_gap=10 * max(100 * options.rtol, ILL_CONDITIONED_FLOOR))
+                        tail_record=record, drop_gap=tail_drop_gap(options.rtol))
     else:
         result = method(params, protocol, vibration, options, history, deadline=deadline)
     if not (options.error_estimate and result.status in PULL_OFF_STATUSES):
@@ -276,4 +281,4 @@ def solve(params: DimensionlessParameters, protocol: Protocol, vibration: Vibrat
 
 
 __all__ = ["solve", "METHODS", "METHOD_NAMES", "SolverOptions", "HistoryOptions", "PointResult",
-           "HISTORY_COLUMNS", "select_method", "estimated_periods"]
+           "HISTORY_COLUMNS", "select_method", "estimated_periods", "tail_drop_gap"]

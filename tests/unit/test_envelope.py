@@ -102,19 +102,19 @@ def test_tail_estimate_is_within_a_factor_ten_of_the_true_error(reference_cases,
 
 
 def test_tail_estimate_beyond_the_bound_is_refined_with_full_solves():
-    """The reference rig's 20 µm / 400 Hz point at the defaults: its first solve is off by
-    1.8e-4 (the tolerance's error; the 300 Hz point, off by 1.9e-4 before the steps were
-    limited by the period before, is now off by 1.8e-6), so its tail estimate (5.8e-4) is
-    beyond max(100 rtol, 1e-4) P: the second solve at rtol/10 is made, and decides as with
-    error_estimate = true (here: refined to rtol 1e-9)."""
+    """The reference rig's 20 µm / 300 Hz point at rtol 2e-6: its first solve is off by
+    3.3e-4 (the tolerance's error on this slow-mode point; at the default 1e-6 it is 1.8e-6
+    off since the steps are limited by the period before, 1.9e-4 before that), so its tail
+    estimate (1.1e-3) is beyond max(100 rtol, 1e-4) P: the second solve at rtol/10 is made,
+    and decides as with error_estimate = true (here: refined)."""
     from pathlib import Path
 
     from vibrosweep.config import load_config
     cfg = load_config(Path(__file__).resolve().parents[2] / "configs" / "reference_rig.toml",
-                      ["grid.amplitude_um=[20.0]", "grid.frequency_Hz=[400.0]"])
+                      ["grid.amplitude_um=[20.0]", "grid.frequency_Hz=[300.0]"])
     params, protocol = cfg.params, cfg.protocol
     vibration = Vibration(cfg.amplitudes[0], cfg.frequencies[0])
-    options = replace(cfg.solver, method="envelope", error_estimate=True)
+    options = replace(cfg.solver, method="envelope", rtol=2e-6, error_estimate=True)
     full = solve(params, protocol, vibration, options)
     cheap = solve(params, protocol, vibration, replace(options, error_estimate="tail"))
     assert "solved again at rtol/10" in cheap.message

@@ -254,15 +254,15 @@ def _unseen_speeds(before, speeds0, speeds1, periods, period):
     (``speeds0`` None at the resolved anchor: that of n1), the unloading time periods · T̃.
     The orbit drifts slowly between nodes (that is what the macro-step's error test checks),
     so the per-period values are smooth in n. Returns (time beyond, time, max opening,
-    max closing)."""
+    max closing), a tuple of floats (cheaper than an array once per macro-step)."""
     tb0, tb1 = (speeds1[0] if speeds0 is None else speeds0[0]), speeds1[0]
-    step = np.array([0.5 * (tb0 + tb1) * periods, periods * period,
-                     max(speeds1[1], -math.inf if speeds0 is None else speeds0[1]),
-                     max(speeds1[2], -math.inf if speeds0 is None else speeds0[2])])
+    step = (0.5 * (tb0 + tb1) * periods, periods * period,
+            max(speeds1[1], -math.inf if speeds0 is None else speeds0[1]),
+            max(speeds1[2], -math.inf if speeds0 is None else speeds0[2]))
     if before is None:
         return step
-    return np.array([before[0] + step[0], before[1] + step[1], max(before[2], step[2]),
-                     max(before[3], step[3])])
+    return (before[0] + step[0], before[1] + step[1], max(before[2], step[2]),
+            max(before[3], step[3]))
 
 
 class _Subharmonic:
@@ -709,7 +709,8 @@ class _EnvelopeRun:
             self.skipped_periods += n_new - n0 - 1
             self.skipped_at[n_new] = self.skipped_periods
             stats = self.phi.stats
-            speeds = np.array((stats[K.P_TBEYOND], stats[K.P_VOPEN], stats[K.P_VCLOSE]))
+            speeds = (float(stats[K.P_TBEYOND]), float(stats[K.P_VOPEN]),
+                      float(stats[K.P_VCLOSE]))
             self.unseen_at[n_new] = _unseen_speeds(self.unseen_at.get(n0),
                                                    self.node_speeds.get(n0), speeds,
                                                    n_new - n0, self.T)

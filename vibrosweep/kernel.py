@@ -114,11 +114,12 @@ WORK_SIZE = W_TABOVE + DROP_TIERS
 I_CAPPED = 17
 #: the truncated law's switches made (either way) and steps retried shorter to locate one
 I_CAP_SWITCHES, I_CAP_RETRIES = 18, 19
-#: the step record (``steps`` of :func:`advance`): accepted steps written so far, and the
-#: record's entry the next step is looked up from (see :func:`_proposed_step`)
+#: the step record (``steps_record`` of :func:`advance`): accepted steps written so far, and
+#: the record's entry the next step is looked up from (see :func:`_step_limit`)
 I_STEP_N, I_STEP_NEXT = 20, 21
 IWORK_SIZE = 22
-#: entries (step start t̃, step size) of the step record: one period's accepted steps and more
+#: entries (step start t̃, step size, error norm) of the step record: one period's accepted
+#: steps and more
 STEP_RECORD = 512
 # ring columns: t̃, ∫F̃_k, F̃_k, ∫ã, ã, ã', ∫ã'² dt̃, and the running crack-speed diagnostics
 # up to the node: max −ã', max ã', unloading time beyond the calibrated speed, unloading time
@@ -1148,8 +1149,8 @@ def advance(y, k, m, opts, work, iwork, ring, hist, steps_record, max_steps):
     period = m[M_PERIOD]
     # steps limited by the errors of the steps a period earlier (_step_limit), in vibrating
     # runs of the explicit method outside the truncated law's located switches
-    propose = (period > 0.0 and math.isfinite(period) and not law_cap
-               and opts[O_IMPLICIT_ONLY] == 0.0)
+    limit_steps = (period > 0.0 and math.isfinite(period) and not law_cap
+                   and opts[O_IMPLICIT_ONLY] == 0.0)
     if iwork[I_FSAL_OK] == 0:
         if law_cap:
             iwork[I_CAPPED] = _cap_mode_at(t, y, m, eta)
@@ -1167,7 +1168,7 @@ def advance(y, k, m, opts, work, iwork, ring, hist, steps_record, max_steps):
         t_next = m[M_TU] if t < m[M_TU] else m[M_TEND]
         if work[W_TSTOP] < t_next:
             t_next = work[W_TSTOP]
-        if (propose and iwork[I_NREJ_ROW] == 0 and iwork[I_MODE] == 0
+        if (limit_steps and iwork[I_NREJ_ROW] == 0 and iwork[I_MODE] == 0
                 and t >= m[M_TON] + period):
             h = _step_limit(t, h, period, steps_record, iwork)
         last = False
@@ -1696,8 +1697,9 @@ def eigenvalues3(mat, re, im):
     Why not LAPACK: numba's ``np.linalg.eigvals`` loads scipy's LAPACK bindings (0.2 s per
     worker process at import, more than a rig point's whole solve), and numpy's call costs
     9 µs of Python per 3×3 matrix, once per macro-step. Against ``numpy.linalg.eigvals``
-    (tests/unit/test_multipliers.py): within 1e-13 of the largest entry for separated
-    eigenvalues, within the sqrt(eps) both are limited to at a double root."""
+    (tests/unit/test_multipliers.py): within 1e-12 of the largest entry where the
+    eigenvalues are 1e-2 of it apart (7e-15 on the rig grid's monodromy matrices), within
+    the ~sqrt(eps) both are limited to at a double root."""
     scale = 0.0
     for i in range(3):
         for j in range(3):

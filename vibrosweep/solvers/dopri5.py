@@ -159,8 +159,9 @@ class Workspace:
 
     def snapshot(self) -> tuple:
         """Copies of the integrator's whole state (state, stages, work arrays, the ring's
-        nodes, the record of accepted steps): what :meth:`restore` needs to continue this run from here in another
-        workspace of the same model (e.g. at tighter tolerances). Histories are not kept."""
+        nodes, the record of accepted steps): what :meth:`restore` needs to continue this run
+        from here in another workspace of the same model (e.g. at tighter tolerances).
+        Histories are not kept."""
         n = int(self.iwork[K.I_RING_N])
         return (self.y.copy(), self.k.copy(), self.work.copy(), self.iwork.copy(),
                 self.ring[:n].copy(), self.steps.copy())
